@@ -64,8 +64,8 @@ def hertz_newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance,
     halved (at most ``MAX_HALVINGS`` times, then taken as it is).  Raises
     :class:`ContactSolveError` after ``max_iterations``.
     """
-    f1, f2, k, update, norm = monolithic_loop.newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g,
-                                                     tolerance, max_iterations, MAX_HALVINGS)
+    f1, f2, k, update, norm = monolithic_loop.contact_newton()(c1, c2, a11, a12, a21, a22, f1, f2, inv_g,
+                                                               tolerance, max_iterations, MAX_HALVINGS)
     if k < 0:
         raise ContactSolveError(
             f"Newton on the contact forces did not converge in {max_iterations} iterations "
@@ -85,7 +85,8 @@ def run(scenario: dict, progress: bool = False) -> RunResult:
     track_params = track_parameters(scenario)
     check_track_parameters(track_params)
     g = scenario["contact"]["hertz_constant"]
-    irregularity = rail_profile(scenario).at  # irr(x) [m], as in the contact FMU
+    profile = rail_profile(scenario)  # irr(x) [m], as in the contact FMU
+    irregularity = profile.at
 
     # Static equilibrium under gravity, as in CoupledFmus.initialize (the rail under each wheel
     # with its local deflection under P0).
@@ -110,7 +111,7 @@ def run(scenario: dict, progress: bool = False) -> RunResult:
     integrate = _integrate if not track.contact else _integrate_with_gaps
     try:
         integrate(vehicle, track, data, iterations, h, 1.0 / g, NEWTON_TOLERANCE * p0,
-                  irregularity, bar)
+                  profile, bar)
     finally:
         bar.close()
     vehicle.time = steps * h
@@ -125,15 +126,16 @@ def track_peaks(track: TrackModel) -> dict:
             "max_support_force": support, "max_support_force_sleeper": int(support_sleeper)}
 
 
-def _integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity, bar) -> None:
+def _integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, bar) -> None:
     """The time loop, compiled (:func:`railjoint.solvers.monolithic_loop.integrate`): per step,
-    the affine responses, Newton on F, commit, one output row."""
-    monolithic_loop.integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity,
+    the affine responses, Newton on F, commit, one output row; ``profile`` the
+    :class:`~railjoint_contact.geometry.RailProfile`."""
+    monolithic_loop.integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile,
                               bar, MAX_NEWTON_ITERATIONS, MAX_HALVINGS, WHEEL_DOFS,
                               ContactSolveError)
 
 
-def _integrate_with_gaps(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity,
+def _integrate_with_gaps(vehicle, track, data, iterations, h, inv_g, tolerance, profile,
                          bar) -> None:
     """:func:`_integrate` for a track with hanging sleepers (``TrackModel.contact``).
 
@@ -147,6 +149,7 @@ def _integrate_with_gaps(vehicle, track, data, iterations, h, inv_g, tolerance, 
     """
     p = vehicle.params
     start, speed, wheelbase = p.start_position, p.speed, 2.0 * p.half_wheelbase
+    irregularity = profile.at
     newmark = vehicle.newmark(h)  # the vehicle FMU's own step
     affine = np.hstack([newmark.A, newmark.b[:, None], newmark.W])
     wheels = list(WHEEL_DOFS)

@@ -13,14 +13,17 @@ models and one output row.  The shape functions and the local compliance
 The loop runs in chunks of steps (so a progress bar moves and Ctrl-C is seen); what carries
 from one step to the next (forces of the last three steps, the elements of the cached rows)
 lives in arrays the caller keeps.
+
+Compiled ahead of time for the track's :data:`railjoint_track.kernels.BUILT_BANDS` (:data:`AOT`,
+with :data:`LOOP_SIGNATURE`; :mod:`railjoint_track.aot`), else by numba's JIT (``njit`` is
+:func:`railjoint_track.aot.njit`: numba is imported only then).
 """
 import math
 
-from numba import njit
-
 import numpy as np
 
-from railjoint_track import beam, kernel_cache, kernels
+from railjoint_track import aot, beam, kernel_cache, kernels
+from railjoint_track.aot import njit
 
 from .. import helpers
 
@@ -234,22 +237,58 @@ def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
     return DONE, last
 
 
-_COMPILED = {}
+_COMPILED, _JIT = {}, {}
 
 
 def compiled(kd: int):
     """The loop compiled for the track factor's half-bandwidth kd (as :func:`kernels.compiled`):
     ``loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
     operator, factor, rows, elements, geometry, points, loads, carry, work, data, iterations) ->
-    (status, step)``, the tuples as :func:`integrate` packs them (at most 30 arguments: a call
-    with more is compiled by CPython as ``f(*args)``, which numba cannot inline)."""
+    (status, step)`` (positional), the tuples as :func:`integrate` packs them (at most 30
+    arguments: a call with more is compiled by CPython as ``f(*args)``, which numba cannot
+    inline); the ahead-of-time module's for the built bands (``.ahead_of_time``), else the JIT's."""
     key = kd if 0 < kd <= kernels.SPECIALISED_LIMIT else 0
     if key not in _COMPILED:
-        _COMPILED[key] = _specialise(key)
+        entries = AOT.entries(key, lambda name: jit_compiled(key) if name == "loop" else newton)
+        _COMPILED[key] = entries["loop"] if entries else jit_compiled(key)
     return _COMPILED[key]
 
 
+def jit_compiled(kd: int):
+    """:func:`compiled` on numba's JIT only (imports numba)."""
+    key = kd if 0 < kd <= kernels.SPECIALISED_LIMIT else 0
+    if key not in _JIT:
+        _JIT[key] = _specialise(key)
+    return _JIT[key]
+
+
+def contact_newton():
+    """:func:`newton` from the ahead-of-time module when it is built, else the JIT's."""
+    if "newton" not in _COMPILED:
+        entries = AOT.entries(kernels.BUILT_BANDS[0], lambda name: newton)
+        _COMPILED["newton"] = entries["newton"] if entries else newton
+    return _COMPILED["newton"]
+
+
+# The loop's argument types for the ahead-of-time build (railjoint_track.aot's type language), in
+# the order of compiled()'s docstring: what integrate() passes.  A call that does not match runs
+# on the JIT (with a warning); keep these in step with integrate and _loop.
+_M, _V, _I, _F8, _I8 = "f8[:, ::1]", "f8[::1]", "i8[::1]", "f8", "i8"
+LOOP_SIGNATURE = (
+    (_I8, _I8, _M, _M, _V, _M, _V, _M, _M,      # first, last, motion .. history
+     (_M, _I, _I),                              # operator: diagonals, offsets, sources
+     (_M, _M, _V),                              # factor: forward, backward, pivots
+     _M, _I,                                    # rows, elements
+     ("i8[:, ::1]", _V, _V, _V, _V),            # geometry: element dofs, mesh, nodes, lengths, phis
+     (_I, _V, _I8, _I),                         # points: monitor dofs, shape, sleeper, wheel dofs
+     (_I, _I, _V, _I8, _I8, _V),                # loads: CSR, sleepers, monitor, peaks
+     _V, _V, _M, "i4[::1]"),                    # carry, work, data, iterations
+    (_I8, _I8))                                 # (status, step)
+NEWTON_SIGNATURE = ((_F8,) * 10 + (_I8, _I8), (_F8, _F8, _I8, _F8, _F8))
+
+
 def _specialise(KD):
+    aot.materialize()  # the loop calls dispatchers, not deferred kernels
     @njit(cache=True, fastmath=FASTMATH)
     def loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
              operator, factor, rows, elements, geometry, points, loads, carry, work, data,
@@ -261,12 +300,13 @@ def _specialise(KD):
     return loop
 
 
-def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity, bar,
+def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, bar,
               max_iterations, max_halvings, wheel_dofs, error=RuntimeError, chunk=5000) -> None:
     """Fill ``data[1:]`` and ``iterations`` from the static start in ``data[0]`` and the models'
     states; advances ``vehicle.state`` and ``track.state`` in place.
 
-    ``irregularity(x)`` [m] is the rail profile under a wheel at x, ``wheel_dofs`` the indices of
+    ``profile.evaluate(x)`` [m] is the rail profile under wheels at the positions x (an array;
+    :class:`railjoint_contact.geometry.RailProfile`), ``wheel_dofs`` the indices of
     zw1, zw2 in the vehicle's DOFs; the output rows are ``railjoint.results.run.COLUMNS``;
     raises ``error`` if Newton does not converge.
     """
@@ -286,8 +326,7 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularit
     motion[1:, 0] = np.arange(steps) * h + h
     motion[1:, 1] = p.start_position + p.speed * motion[1:, 0]
     motion[1:, 2] = motion[1:, 1] - 2.0 * p.half_wheelbase
-    wheels = motion[1:, 1:].tolist()
-    profile = np.array([(irregularity(x1), irregularity(x2)) for x1, x2 in wheels]).reshape(-1, 2)
+    irregularity = np.ascontiguousarray(profile.evaluate(motion[1:, 1:]).reshape(-1, 2))
     affine = vehicle.newmark(h).matrix
     arrays = track.kernel_arrays(h)
     n, grid = track.mesh.size, track.mesh
@@ -301,7 +340,7 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularit
     loads = track.load_operator()
     kernel = arrays
     arrays = dict(
-        motion=motion, profile=profile,
+        motion=motion, profile=irregularity,
         newton_settings=np.array([inv_g, tolerance, max_iterations, max_halvings], dtype=float),
         affine=affine, vehicle=vehicle.state.reshape(-1), track=track.state,
         history=kernel["history"],
@@ -316,11 +355,11 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularit
                loads["monitor"], track.load_peaks),
         carry=np.array([data[0, 3], data[0, 4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         work=np.empty(8 + affine.shape[0] + n), data=data, iterations=iterations)
-    loop = compiled(track.bandwidth)
+    loop, arguments = compiled(track.bandwidth), tuple(arrays.values())  # in the loop's order
     try:
         for first in range(0, steps, chunk):
             last = min(first + chunk, steps)
-            status, at = loop(first, last, **arrays)
+            status, at = loop(first, last, *arguments)
             if status != DONE:
                 raise error(
                     f"Newton on the contact forces did not converge in {max_iterations} "
@@ -330,3 +369,9 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularit
             bar.update(last - first)
     finally:
         track.state_id = next(track_module._state_ids)  # the track's cached responses are stale
+
+
+#: The loop and :func:`newton` compiled ahead of time for the built bands (railjoint_track.aot).
+AOT = aot.KernelSet("loop", __name__, [__file__, *KERNEL_SOURCES], kernels.BUILT_BANDS,
+                    {"loop": LOOP_SIGNATURE, "newton": NEWTON_SIGNATURE},
+                    lambda kd: {"loop": _specialise(kd), "newton": newton}, unremembered=("loop",))

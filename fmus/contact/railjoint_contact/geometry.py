@@ -215,6 +215,36 @@ def _grid_interpolator(origin: float, spacing: float, values, left: float, right
     return at
 
 
+def _grid_interpolator_array(origin: float, spacing: float, values, left: float, right: float):
+    """:func:`_grid_interpolator` on an array of positions, bit for bit: the same operations in
+    the same order per element (finite positions)."""
+    table = np.asarray(values, dtype=float)
+    last = table.size - 1
+    inverse = 1.0 / spacing
+
+    def at(x: np.ndarray) -> np.ndarray:
+        u = (x - origin) * inverse
+        i = np.clip(np.trunc(u), 0, max(last - 1, 0)).astype(np.int64)  # int(u) where it is used
+        a = table[i]
+        inner = a + (u - i) * (table[np.minimum(i + 1, last)] - a)
+        edge = np.where(u > last, right, table[last])
+        return np.where(u <= 0.0, np.where(u < 0.0, left, table[0]),
+                        np.where(np.trunc(u) >= last, edge, inner))
+
+    return at
+
+
+def _quadratic_array(x: np.ndarray, depth: float, length: float, position: float) -> np.ndarray:
+    """:func:`~railjoint_contact.hertz.joint_irregularity` on an array, bit for bit (the same
+    operations in the same order per element)."""
+    s = x - (position - 0.5 * length)
+    r = s - 0.5 * length
+    rising = 4.0 * depth / length**2 * s * s
+    falling = 4.0 * depth / length**2 * r * r - 4.0 * depth / length * r + depth
+    values = np.where(s <= 0.5 * length, rising, falling)
+    return np.where((s < 0.0) | (s > length), 0.0, values)
+
+
 class RailProfile:
     """The effective irregularity ``irr(x)`` [m] (positive down) under a wheel at x [m]: the joint
     shape, its step, a random track irregularity and the rigid-wheel filter, from the contact
@@ -262,7 +292,7 @@ class RailProfile:
             self.spacing = track_length / cells
         else:
             self.spacing = JOINT_GRID_SPACING
-        self.at = self._build(track_length)
+        self.at, self._at_array = self._build(track_length)
 
     @classmethod
     def from_parameters(cls, values: dict) -> "RailProfile":
@@ -285,7 +315,11 @@ class RailProfile:
         return self.at(x)
 
     def evaluate(self, x) -> np.ndarray:
-        """``irr`` at the positions ``x`` (array) [m]."""
+        """``irr`` at the positions ``x`` (array) [m], bit for bit :attr:`at` of each: vectorized
+        for the quadratic dip and the gridded profiles, point by point for the cosine and
+        measured shapes (their vector forms round differently)."""
+        if self._at_array is not None:
+            return self._at_array(np.asarray(x, dtype=float))
         at = self.at
         return np.array([at(float(v)) for v in np.ravel(x)]).reshape(np.shape(x))
 
@@ -332,10 +366,17 @@ class RailProfile:
             values = values - np.where(j > 0, h, np.where(j == 0, max(h, 0.0), 0.0))
         return values
 
+    def _joint_array(self):
+        """The unfiltered joint shape on arrays, bit for bit :meth:`_joint_function`, or None."""
+        if self.shape != "quadratic":
+            return None
+        return partial(_quadratic_array, depth=self.depth, length=self.length, position=self.position)
+
     def _build(self, track_length: float):
-        joint = self._joint_function()
+        """``(at, at_array)``: the profile as a plain-float function and on arrays (or None)."""
+        joint, joint_array = self._joint_function(), self._joint_array()
         if not self.wheel_filter and self.random is None:
-            return joint
+            return joint, joint_array
         dx, cells = self.spacing, 0 if self.random is None else self.random.size
         margin = (self.wheel_radius if self.wheel_filter else 0.0) + 2.0 * dx
         if self.random is None:  # the joint region only: zero before, -h beyond
@@ -349,11 +390,12 @@ class RailProfile:
         elif self.wheel_filter:
             values = self._grid_values(j) + self.random[j % cells]
         else:  # joint exact, random from its grid
-            grid = _grid_interpolator(self.position + j[0] * dx, dx, self.random[j % cells],
-                                      float(self.random[j[0] % cells]),
-                                      float(self.random[j[-1] % cells]))
-            return lambda x: joint(x) + grid(x)
+            grid_arguments = (self.position + j[0] * dx, dx, self.random[j % cells],
+                              float(self.random[j[0] % cells]), float(self.random[j[-1] % cells]))
+            grid, grid_array = _grid_interpolator(*grid_arguments), _grid_interpolator_array(*grid_arguments)
+            return (lambda x: joint(x) + grid(x),
+                    None if joint_array is None else lambda x: joint_array(x) + grid_array(x))
         if self.wheel_filter:
             values = wheel_filter(values, dx, self.wheel_radius)
-        return _grid_interpolator(self.position + j[0] * dx, dx, values, float(values[0]),
-                                  float(values[-1]))
+        arguments = (self.position + j[0] * dx, dx, values, float(values[0]), float(values[-1]))
+        return _grid_interpolator(*arguments), _grid_interpolator_array(*arguments)

@@ -16,13 +16,16 @@ empty tuple when none) before its first ``@numba.njit(cache=True)``.  Functions 
 do not define it keep numba's locators, and so does a kernel whose cache folder cannot be
 written (numba then falls back to its own).  The hook is numba's ``CacheImpl._locator_classes``
 (the list of locator classes numba tries in order): this is why pyproject pins numba's version
-range, and ``tests/test_kernels.py`` tests the locator in fresh processes.
+range, and ``tests/physics/test_kernels.py`` tests the locator in fresh processes.
+
+Importing this module does not import numba: :func:`install` does (when the first kernel is
+compiled, :func:`railjoint_track.aot.materialize`), so that a process running the kernels
+compiled ahead of time (:mod:`railjoint_track.aot`, in ``cache_root()`` as well) never does.
 """
+import functools
 import hashlib
 import os
 from pathlib import Path
-
-from numba.core import caching
 
 #: The module attribute that opts a module's kernels into this cache.
 MARKER = "KERNEL_SOURCES"
@@ -44,7 +47,25 @@ def source_digest(paths) -> str:
     return digest.hexdigest()
 
 
-class ContentKeyedLocator(caching._CacheLocator):
+@functools.cache
+def _locator_class():
+    """:class:`ContentKeyedLocator`, made at first use (it subclasses a numba class)."""
+    from numba.core import caching
+
+    class ContentKeyedLocator(_ContentKeyedLocator, caching._CacheLocator):
+        __doc__ = _ContentKeyedLocator.__doc__
+        __module__ = __name__
+
+    return ContentKeyedLocator
+
+
+def __getattr__(name):
+    if name == "ContentKeyedLocator":  # imports numba
+        return _locator_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _ContentKeyedLocator:
     """numba cache locator: ``cache_root()/<module>-<digest>``, stamped with the digest."""
 
     def __init__(self, py_func, py_file, sources):
@@ -75,12 +96,11 @@ class ContentKeyedLocator(caching._CacheLocator):
 
 
 def install() -> None:
-    """Put :class:`ContentKeyedLocator` first in numba's locator list (idempotent)."""
+    """Import numba and put :class:`ContentKeyedLocator` first in its locator list
+    (idempotent)."""
+    from numba.core import caching
+    locator = _locator_class()
     impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
     classes = impl._locator_classes
-    if not any(c.__name__ == ContentKeyedLocator.__name__ and c.__module__ == __name__
-               for c in classes):
-        classes.insert(0, ContentKeyedLocator)
-
-
-install()
+    if not any(c.__name__ == locator.__name__ and c.__module__ == __name__ for c in classes):
+        classes.insert(0, locator)

@@ -33,14 +33,23 @@ the same code with kd read from the arrays (about 2x slower: measured 7.5 agains
 the default two-layer solve).  The sweeps carry the two nearest unknowns in registers, so the
 row-to-row dependency costs one fused multiply-add, not a store-to-load round trip.
 
-Compiled with ``cache=True`` through :mod:`railjoint_track.kernel_cache` (a cache keyed by this
-file's content, shared by every copy of it: the installed package and the FMUs' resources).
+Compiled two ways from this one source:
+
+- ahead of time (:mod:`railjoint_track.aot`): the entry points of :func:`_entry_points` for the
+  half-bandwidths :data:`BUILT_BANDS` (the built-in track models at their default meshes), with
+  the argument types of :data:`SIGNATURES`, into one extension module in the kernel cache
+  (``railjoint build-fmus`` and every run's FMU check build it, else the first use); a process
+  that finds it never imports numba;
+- by numba's JIT otherwise (another band, no module, a call whose arrays do not match the
+  signatures), with ``cache=True`` through :mod:`railjoint_track.kernel_cache` (a cache keyed by
+  this file's content, shared by every copy of it: the installed package and the FMUs'
+  resources).  ``njit`` is :func:`railjoint_track.aot.njit`, which imports numba only then.
 """
 import numpy as np
-from numba import njit
 from scipy.linalg import lapack
 
-from . import kernel_cache  # noqa: F401 - installs the content-keyed cache locator
+from . import aot
+from .aot import njit
 
 #: This module's kernels call no compiled code of other modules (see kernel_cache).
 KERNEL_SOURCES = ()
@@ -310,6 +319,26 @@ def gather(state, point_dofs, point_weights, out):
 #: Factor half-bandwidths up to this get entry points compiled for them; wider bands use the
 #: generic ones (the same code, the half-bandwidth read from the factor at run time).
 SPECIALISED_LIMIT = 16
+#: The half-bandwidths compiled ahead of time: two layers (either beam, any mesh) and the
+#: three-layer track at its default 4 elements per bay (``TrackModel.bandwidth``).
+BUILT_BANDS = (4, 10)
+
+# The entry points' argument types for the ahead-of-time build (railjoint_track.aot's type
+# language): exactly what TrackModel passes (C-contiguous float64 and int64 arrays).  A call that
+# does not match runs on the JIT (with a warning); keep these in step with _entry_points.
+_MATRIX, _VECTOR, _INDICES = "f8[:, ::1]", "f8[::1]", "i8[::1]"
+_FACTOR = (_MATRIX, _MATRIX, _VECTOR)            # forward, backward, pivots
+_OPERATOR = (_MATRIX, _INDICES, _INDICES)        # diagonals, offsets, sources
+SIGNATURES = {
+    # name: ((argument types), return type)
+    "solve": ((*_FACTOR, _VECTOR), None),                                        # ..., x
+    "inverse_rows": ((*_FACTOR, _INDICES, _MATRIX), None),                       # ..., dofs, out
+    "free_response": ((_MATRIX, "f8", *_OPERATOR, *_FACTOR, _VECTOR, _MATRIX), None),
+    "fmu_step": ((_MATRIX, "f8", "b1", *_OPERATOR, *_FACTOR, _VECTOR, _MATRIX,  # state .. history
+                  _MATRIX, _VECTOR, _INDICES, _MATRIX, _MATRIX), None),          # rows .. out
+    "commit": ((_MATRIX, "f8", _VECTOR, _MATRIX, _VECTOR, _VECTOR), None),
+    "point_response": ((_MATRIX, _VECTOR, _MATRIX, _MATRIX, _INDICES, _MATRIX, _MATRIX), None),
+}
 
 
 class Kernels:
@@ -326,31 +355,47 @@ class Kernels:
       response only when ``fresh`` (else ``free`` holds it for this start state and h), the
       commit with ``weights``, and the new ``[u, u', u'']`` at the points in ``out`` (3,
       points).
+
+    ``ahead_of_time`` is True for the entry points of the extension module
+    (:mod:`railjoint_track.aot`), False for numba's JIT ones.
     """
 
-    def __init__(self, bandwidth, **entry_points):
+    def __init__(self, bandwidth, ahead_of_time=False, **entry_points):
         self.bandwidth = bandwidth  # 0: generic
+        self.ahead_of_time = ahead_of_time
         self.__dict__.update(entry_points)
 
 
 def compiled(kd: int) -> Kernels:
     """The entry points for the factor half-bandwidth ``kd``: specialised to it up to
-    :data:`SPECIALISED_LIMIT`, else the generic ones; memoized per process (and compiled once
-    per machine: the cache)."""
+    :data:`SPECIALISED_LIMIT`, else the generic ones; the ahead-of-time module's for
+    :data:`BUILT_BANDS` when it is built (or can be built now), else numba's JIT; memoized per
+    process (and compiled once per machine: the caches)."""
     key = kd if 0 < kd <= SPECIALISED_LIMIT else 0
     if key not in _COMPILED:
-        _COMPILED[key] = _entry_points(key)
+        entries = AOT.entries(key, lambda name: getattr(jit_compiled(key), name))
+        _COMPILED[key] = Kernels(key, True, **entries) if entries else jit_compiled(key)
     return _COMPILED[key]
 
 
-_COMPILED = {}
+def jit_compiled(kd: int) -> Kernels:
+    """:func:`compiled` on numba's JIT only (imports numba)."""
+    key = kd if 0 < kd <= SPECIALISED_LIMIT else 0
+    if key not in _JIT:
+        _JIT[key] = _entry_points(key)
+    return _JIT[key]
+
+
+_COMPILED, _JIT = {}, {}
 
 
 def _entry_points(KD):
-    """The entry points with the half-bandwidth KD as a constant (0: read from the factor).
+    """The entry points with the half-bandwidth KD as a constant (0: read from the factor), on
+    numba's JIT (what :data:`AOT` compiles ahead of time, with :data:`SIGNATURES`).
 
     Closures: numba keys their cache entries by the closure's values as well as the code.
     """
+    aot.materialize()  # the kernels below call dispatchers, not deferred kernels
 
     @njit(cache=True, fastmath=FASTMATH)
     def solve_(forward, backward, pivots, x):
@@ -378,3 +423,9 @@ def _entry_points(KD):
 
     return Kernels(KD, solve=solve_, inverse_rows=inverse_rows_, free_response=free_response_,
                    fmu_step=fmu_step_, commit=commit, point_response=point_response)
+
+
+#: This module's entry points compiled ahead of time (:mod:`railjoint_track.aot`).
+AOT = aot.KernelSet("track", __name__, [__file__], BUILT_BANDS, SIGNATURES,
+                    lambda kd: {name: getattr(_entry_points(kd), name) for name in SIGNATURES},
+                    unremembered=("inverse_rows",))
