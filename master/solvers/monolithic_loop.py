@@ -306,7 +306,8 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
     states; advances ``vehicle.state`` and ``track.state`` in place.
 
     ``profile.evaluate(x)`` [m] is the rail profile under wheels at the positions x (an array;
-    :class:`railjoint_contact.geometry.RailProfile`), ``wheel_dofs`` the indices of
+    :class:`railjoint_contact.geometry.RailProfile`; else ``profile.at(x)`` per position),
+    ``wheel_dofs`` the indices of
     zw1, zw2 in the vehicle's DOFs; the output rows are ``railjoint.results.run.COLUMNS``;
     raises ``error`` if Newton does not converge.
     """
@@ -326,7 +327,10 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
     motion[1:, 0] = np.arange(steps) * h + h
     motion[1:, 1] = p.start_position + p.speed * motion[1:, 0]
     motion[1:, 2] = motion[1:, 1] - 2.0 * p.half_wheelbase
-    irregularity = np.ascontiguousarray(profile.evaluate(motion[1:, 1:]).reshape(-1, 2))
+    if hasattr(profile, "evaluate"):  # a RailProfile: on the array of positions
+        irregularity = np.ascontiguousarray(profile.evaluate(motion[1:, 1:]).reshape(-1, 2))
+    else:  # any object with the plain-float at(x)
+        irregularity = np.array([(profile.at(a), profile.at(b)) for a, b in motion[1:, 1:].tolist()])
     affine = vehicle.newmark(h).matrix
     arrays = track.kernel_arrays(h)
     n, grid = track.mesh.size, track.mesh

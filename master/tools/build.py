@@ -15,6 +15,12 @@ pythonfmu:
   vehicle: outputs change only in ``fmi2DoStep``), ``True`` or absent all inputs (the contact),
   or per output a dict ``{output: (input, ...)}``, outputs not in it depending on none (the
   track: ``zr_j`` on ``x_j`` and ``F_j`` through the local deflection, ``vr_j`` on ``x_j``).
+
+The compiled kernels (the track's and the monolithic loop's, :mod:`railjoint_track.aot`) are
+built here too, into the kernel cache (:func:`ensure_kernels`): not into the FMUs, which stay
+source-only archives that any machine can run; the track FMUs' copy of ``railjoint_track`` finds
+the modules by the same content key (its files are the same), in any host, and runs numba's JIT
+when they are not there (another machine, a cache without them).
 """
 import hashlib
 import importlib
@@ -80,10 +86,30 @@ def default_cache() -> Path:
 
 
 def build_fmus(out_dir) -> dict[str, Path]:
-    """Build every FMU of :data:`FMUS` into ``out_dir``; returns ``{name: path}``."""
+    """Build every FMU of :data:`FMUS` into ``out_dir``, and the compiled kernels into the kernel
+    cache (retrying a build that failed before); returns ``{name: path}``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return {name: build_fmu(name, out_dir) for name in FMUS}
+    built = {name: build_fmu(name, out_dir) for name in FMUS}
+    ensure_kernels(force=True)
+    return built
+
+
+def kernel_sets() -> list:
+    """The kernel sets compiled ahead of time: the track's entry points and the monolithic loop."""
+    from railjoint_track import kernels
+
+    from ..solvers import monolithic_loop
+    return [kernels.AOT, monolithic_loop.AOT]
+
+
+def ensure_kernels(force: bool = False) -> dict:
+    """Build the compiled kernel modules that are missing (:func:`railjoint_track.aot.ensure`,
+    the sets in parallel: about 30 s on the 2-core machine, once per source version); ``{set:
+    None or why it is not built}``.  A failed build says so in one line on stderr and is not
+    retried, except with ``force`` (``railjoint build-fmus``)."""
+    from railjoint_track import aot
+    return aot.ensure(kernel_sets(), force=force)
 
 
 def build_fmu(name: str, out_dir: Path) -> Path:
@@ -173,14 +199,17 @@ def _add_units(root: ElementTree.Element, units: dict[str, str]) -> None:
 
 def ensure_fmus(cache_dir=None) -> dict[str, Path]:
     """FMUs for the current sources (``{name: path}``): from the cache, or built into it when
-    missing or stale."""
+    missing or stale; and the compiled kernels (:func:`ensure_kernels`)."""
     folder = Path(cache_dir or default_cache()) / source_hash()
     paths = fmu_paths(folder)
     broken = [name for name, path in paths.items() if not readable_fmu(path)]
     if not broken:
+        ensure_kernels()
         return paths
     if folder.is_dir():  # a cache entry damaged after it was built
-        return _rebuild(folder, broken)
+        repaired = _rebuild(folder, broken)
+        ensure_kernels()
+        return repaired
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix="building_", dir=folder.parent))
     try:

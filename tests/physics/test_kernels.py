@@ -233,7 +233,7 @@ WARM = textwrap.dedent("""
 def run_copy(folder: Path, cache: Path) -> dict:
     """Import a copy of railjoint_track from ``folder`` in a fresh process, solve once."""
     import json
-    env = dict(os.environ, RAILJOINT_CACHE=str(cache))
+    env = dict(os.environ, RAILJOINT_CACHE=str(cache), RAILJOINT_AOT="0")  # numba's JIT cache
     env.pop("NUMBA_CACHE_DIR", None)
     done = subprocess.run([sys.executable, "-c", WARM, str(folder)], env=env, check=True,
                           capture_output=True, text=True, timeout=300)

@@ -382,9 +382,14 @@ def _python() -> str:
 
 
 def _can_build_here() -> bool:
-    """A first-use build needs a Python interpreter to run the build with: not in a host that
-    embeds Python (libcosim, ecos, a C host), whose ``sys.executable`` is not one."""
-    return os.path.basename(sys.executable or "").lower().startswith("python")
+    """Whether a first-use build runs here: in a main Python process, not in a host that embeds
+    Python (ecos, a C host: ``sys.executable`` is not an interpreter to run the build with) nor in
+    a pool or Dask worker (the parent builds before the workers start, ``warm_kernels``; workers
+    that find none run the JIT rather than all building at once)."""
+    if not os.path.basename(sys.executable or "").lower().startswith("python"):
+        return False
+    import multiprocessing
+    return multiprocessing.parent_process() is None
 
 
 def _import_extension(name: str, path: Path):
@@ -456,8 +461,16 @@ def _wrapper(name: str, dispatcher):
 
 
 def ensure(kernel_sets, force: bool = False) -> dict:
-    """Build the sets' modules that are missing (waiting for another process building one);
-    ``{set name: None or the reason it is not built}``.  ``force`` retries a failed build."""
+    """Build the sets' modules that are missing, in parallel (waiting for another process
+    building one); ``{set name: None or the reason it is not built}``.  ``force`` retries a
+    failed build."""
     if os.environ.get(SWITCH, "1") == "0":
         return {s.name: "RAILJOINT_AOT=0" for s in kernel_sets}
-    return {s.name: s.build(wait=True, force=force) for s in kernel_sets}
+    missing = [s for s in kernel_sets if not s.path.is_file()]
+    if len(missing) < 2:
+        return {s.name: s.build(wait=True, force=force) for s in kernel_sets}
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(len(missing)) as pool:
+        reasons = dict(zip([s.name for s in missing],
+                           pool.map(lambda s: s.build(wait=True, force=force), missing)))
+    return {s.name: reasons.get(s.name) for s in kernel_sets}
