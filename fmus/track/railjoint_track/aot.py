@@ -32,7 +32,7 @@ Pieces:
   signature first (:func:`matches`); a mismatch warns once and runs the JIT instead.
 
 Type language of the signatures (numba's own spelling, which pycc parses): ``"f8"``, ``"i8"``,
-``"i4"``, ``"b1"`` scalars, ``"f8[::1]"``, ``"i8[:, ::1]"`` C-contiguous arrays (``"f8[:]"``
+``"i4"``, ``"u4"``, ``"b1"`` scalars, ``"f8[::1]"``, ``"i8[:, ::1]"`` C-contiguous arrays (``"f8[:]"``
 any layout), a Python tuple of types for a tuple argument, ``None`` for no return value.
 ``RAILJOINT_AOT=0`` turns the modules off (JIT only).
 """
@@ -63,11 +63,12 @@ BUILDING = "RAILJOINT_AOT_BUILDING"
 # numba's njit, deferred
 
 class Kernel:
-    """A function for numba's ``njit(**options)``, not compiled yet; calling it (or any kernel)
-    imports numba and turns every kernel into its dispatcher (:func:`materialize`)."""
+    """A function for numba's ``njit(*signatures, **options)`` (or, ``kind="intrinsic"``,
+    ``numba.extending.intrinsic``), not compiled yet; calling it (or any kernel) imports numba
+    and turns every kernel into its dispatcher (:func:`materialize`)."""
 
-    def __init__(self, function, options):
-        self.py_func, self.options = function, options
+    def __init__(self, function, options, signatures=(), kind="njit"):
+        self.py_func, self.options, self.signatures, self.kind = function, options, signatures, kind
         self._dispatcher = None
         functools.update_wrapper(self, function)
 
@@ -75,10 +76,14 @@ class Kernel:
         """The numba dispatcher of this function (made once)."""
         if self._dispatcher is None:
             import numba
+            if self.kind == "intrinsic":
+                from numba.extending import intrinsic as numba_intrinsic
+                self._dispatcher = numba_intrinsic(**self.options)(self.py_func)
+                return self._dispatcher
             options = dict(self.options)
             if os.environ.get(BUILDING):
                 options.pop("cache", None)
-            self._dispatcher = numba.njit(**options)(self.py_func)
+            self._dispatcher = numba.njit(*self.signatures, **options)(self.py_func)
         return self._dispatcher
 
     def __call__(self, *args, **kwargs):
@@ -97,15 +102,25 @@ _MATERIALIZED = False
 
 
 def njit(function=None, **options):
-    """``numba.njit`` (with or without options), deferred until numba is needed: returns a
-    :class:`Kernel`, or the dispatcher itself once :func:`materialize` ran."""
-    if function is None:
-        return lambda f: _deferred(f, options, sys._getframe(1).f_globals)
+    """``numba.njit`` (with or without options, or with a signature or a list of them first),
+    deferred until numba is needed: returns a :class:`Kernel`, or the dispatcher itself once
+    :func:`materialize` ran."""
+    if function is None or not callable(function):  # @njit(...), @njit("sig", ...)
+        signatures = () if function is None else (function,)
+        return lambda f: _deferred(f, options, sys._getframe(1).f_globals, signatures)
     return _deferred(function, options, sys._getframe(1).f_globals)
 
 
-def _deferred(function, options, namespace):
-    kernel = Kernel(function, options)
+def intrinsic(function=None, **options):
+    """``numba.extending.intrinsic``, deferred as :func:`njit` (the typing function may import
+    ``numba.types`` in its body: it runs only when a kernel using it compiles)."""
+    if function is None:
+        return lambda f: _deferred(f, options, sys._getframe(1).f_globals, kind="intrinsic")
+    return _deferred(function, options, sys._getframe(1).f_globals, kind="intrinsic")
+
+
+def _deferred(function, options, namespace, signatures=(), kind="njit"):
+    kernel = Kernel(function, options, signatures, kind)
     if _MATERIALIZED:
         return kernel.dispatcher()
     if not any(n is namespace for n in _NAMESPACES):
@@ -132,8 +147,8 @@ def materialize() -> None:
 # Signatures
 
 _SCALARS = {"f8": np.dtype(np.float64), "i8": np.dtype(np.int64), "i4": np.dtype(np.int32),
-            "b1": np.dtype(np.bool_)}
-_ARRAY = re.compile(r"^(f8|i8|i4|b1)\[([:, 1]*)\]$")
+            "u4": np.dtype(np.uint32), "b1": np.dtype(np.bool_)}
+_ARRAY = re.compile(r"^(f8|i8|i4|u4|b1)\[([:, 1]*)\]$")
 
 
 def parse(spec):
@@ -180,7 +195,7 @@ def matches(kind, value) -> bool:
     dtype = kind[1]
     if dtype.kind == "b":
         return isinstance(value, (bool, np.bool_))
-    if dtype.kind == "i":
+    if dtype.kind in "iu":
         return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
     return isinstance(value, (float, int, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
 
@@ -446,6 +461,10 @@ def _build_main() -> None:
     for variant in kernel_set.variants:
         dispatchers = kernel_set.exports(variant)
         for name, signature in kernel_set.signatures.items():
+            count = dispatchers[name].py_func.__code__.co_argcount
+            if count != len(signature[0]):
+                raise SystemExit(f"{kernel_set.module}: the signature of {name} has {len(signature[0])} "
+                                 f"argument types, the function takes {count} arguments")
             cc.export(f"{name}_{variant}", numba_signature(signature))(_wrapper(name, dispatchers[name]))
     cc.compile()
 
