@@ -211,41 +211,61 @@ def guarded(name: str, function, signature, fallback, remember: bool = True):
     """``function`` (an AOT module's) called only with arguments that match ``signature``.
 
     Arguments that are the very objects of the last checked call (``remember``: the track's
-    arrays, the same every step) go straight through; others are checked (:func:`matches`,
-    a few microseconds): a mismatch warns once and calls ``fallback()`` (the JIT entry point)
-    instead.  The guard keeps the last checked arguments alive.  ``.ahead_of_time`` is True.
+    arrays, the same every step; kept in closure cells, about 0.3 us for 14 of them) go straight
+    through; others are checked (:func:`matches`, a few microseconds): a mismatch warns once and
+    calls ``fallback()`` (the JIT entry point) instead.  The guard keeps the last checked
+    arguments alive.  ``.ahead_of_time`` is True.
     """
     kinds = [parse(s) for s in signature[0]]
     checked = [i for i, k in enumerate(kinds) if k[0] != "scalar"]
     warned = []
 
-    def slow(*values):
+    def check(values) -> bool:
         for i in checked:
             if not matches(kinds[i], values[i]):
                 if not warned:
                     warned.append(i)
                     warnings.warn(f"railjoint: kernel {name}: argument {i + 1} is {_describe(values[i])}, "
                                   f"not {signature[0][i]!r} as its ahead-of-time signature says; numba's "
-                                  f"JIT runs it instead", RuntimeWarning, stacklevel=3)
-                return fallback()(*values)
-        if remember:
-            memo[:] = values
-        return function(*values)
+                                  f"JIT runs it instead", RuntimeWarning, stacklevel=4)
+                return False
+        return True
 
-    memo = [object()] * len(kinds)
     params = ", ".join(f"a{i}" for i in range(len(kinds)))
-    if checked and remember:
-        test = " and ".join(f"a{i} is m[{i}]" for i in checked)
-        source = f"def {name}({params}):\n    if {test}:\n        return f({params})\n    return s({params})\n"
-    elif checked:
-        source = f"def {name}({params}):\n    return s({params})\n"
-    else:
-        source = f"def {name}({params}):\n    return f({params})\n"
-    namespace = {"f": function, "s": slow, "m": memo}
+    if not checked:
+        return _tagged(function, signature)
+    if not remember:
+        source = (f"def {name}({params}):\n"
+                  f"    if check(({params},)):\n        return f({params})\n"
+                  f"    return fallback()({params})\n")
+        namespace = {"f": function, "check": check, "fallback": fallback}
+        exec(source, namespace)
+        return _tagged(namespace[name], signature)
+    cells = ", ".join(f"m{i}" for i in checked)
+    same = " and ".join(f"a{i} is m{i}" for i in checked)
+    source = (f"def make(f, check, fallback, unset):\n"
+              f"    {' = '.join(f'm{i}' for i in checked)} = unset\n"
+              f"    def {name}({params}):\n"
+              f"        if {same}:\n            return f({params})\n"
+              f"        return slow({params})\n"
+              f"    def slow({params}):\n"
+              f"        nonlocal {cells}\n"
+              f"        if check(({params},)):\n"
+              f"            {cells} = {', '.join(f'a{i}' for i in checked)}\n"
+              f"            return f({params})\n"
+              f"        return fallback()({params})\n"
+              f"    return {name}\n")
+    namespace = {}
     exec(source, namespace)
-    call = namespace[name]
-    call.ahead_of_time = True
-    call.signature = signature
+    return _tagged(namespace["make"](function, check, fallback, object()), signature)
+
+
+def _tagged(call, signature):
+    try:
+        call.ahead_of_time, call.signature = True, signature
+    except AttributeError:  # a builtin (the module's function itself)
+        call = functools.partial(call)
+        call.ahead_of_time, call.signature = True, signature
     return call
 
 
