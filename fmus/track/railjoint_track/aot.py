@@ -31,6 +31,18 @@ Pieces:
   call whose arrays are not the very objects of the last checked call is checked against the
   signature first (:func:`matches`); a mismatch warns once and runs the JIT instead.
 
+When: ``railjoint build-fmus`` and every run's FMU check (``railjoint.tools.build``) build the
+modules that are missing (about 30 s a set cold on the 2-core machine, the sets in parallel); a
+main Python process that needs one and finds none builds it at first use (not after a failed
+build, not in a pool or Dask worker, not in a host embedding Python).  Where the set's variants
+do not include a band, or no module can be built, numba's JIT runs the same kernels as before.
+The track FMUs do not bundle the module: it is machine code for this CPU, the FMUs are source
+archives any machine runs; their copy of ``railjoint_track`` has the same files, so the same
+digest and path, and finds the module in the cache in any host (libcosim, ecos, the C host).
+
+The AOT code equals the JIT's bit for bit (``tests/physics/test_aot.py``): the same numba IR with
+the same options, for the same CPU features.
+
 Type language of the signatures (numba's own spelling, which pycc parses): ``"f8"``, ``"i8"``,
 ``"i4"``, ``"u4"``, ``"b1"`` scalars, ``"f8[::1]"``, ``"i8[:, ::1]"`` C-contiguous arrays (``"f8[:]"``
 any layout), a Python tuple of types for a tuple argument, ``None`` for no return value.
