@@ -304,6 +304,112 @@ def gather(state, point_dofs, point_weights, out):
                     out[q, p] += w * state[q, d]
 
 
+
+# ---------------------------------------------------------------------------------------------
+# The fused step's geometry and load recording.  Compiled without fastmath (no contraction):
+# their floats are those of the Python expressions they replace (``TrackModel._locate``,
+# ``TrackModel.record_loads``: scipy's CSR product, numpy's argmax), and they are called, not
+# inlined, and compiled eagerly (explicit signatures): a callee that numba compiles while
+# compiling its caller takes the caller's fastmath flags (measured: the fused step's c(xi) then
+# differed by an ulp in about half the steps).
+
+@njit("Tuple((int64, float64, float64, float64, float64, float64))(float64, float64[::1], "
+      "float64[::1], float64[:, ::1])", cache=True)
+def wheel_geometry(x, mesh, nodes, table):
+    """``(e, N_1..N_4, c)``: the element holding position x [m], its deflection shape functions
+    at x and its local compliance ``c(xi)`` [m/N], as ``TrackMesh.element_at``, the
+    Hermite/Timoshenko shape functions and :func:`railjoint_track.beam.local_compliance`.
+
+    ``mesh`` (4,) float64: ``[element_length, uniform (1.0/0.0), timoshenko (1.0/0.0), EI]``;
+    ``nodes`` (E + 1,) float64: node positions; ``table`` (E, 3) float64 per element:
+    ``[length, phi (0 for Euler-Bernoulli), length**3]`` (the cube from Python's ``pow``, as
+    ``local_compliance`` takes it: numba's integer power rounds differently).
+    """
+    count = table.shape[0]
+    if mesh[1] > 0.0:
+        e = min(max(int(x / mesh[0]), 0), count - 1)
+        xi = x / mesh[0] - e
+    else:
+        e = min(max(np.searchsorted(nodes, x, side="right") - 1, 0), count - 1)
+        xi = (x - nodes[e]) / table[e, 0]
+    length, phi, cube = table[e, 0], table[e, 1], table[e, 2]
+    xi2, xi3 = xi * xi, xi * xi * xi
+    if mesh[2] > 0.0:  # timoshenko_shape
+        c, half = 1.0 / (1.0 + phi), 0.5 * phi
+        n1 = c * (1.0 + phi - phi * xi - 3.0 * xi2 + 2.0 * xi3)
+        n2 = c * length * (xi - 2.0 * xi2 + xi3 + half * (xi - xi2))
+        n3 = c * (3.0 * xi2 - 2.0 * xi3 + phi * xi)
+        n4 = c * length * (xi3 - xi2 + half * (xi2 - xi))
+    else:  # hermite_shape
+        n1 = 1.0 - 3.0 * xi2 + 2.0 * xi3
+        n2 = length * (xi - 2.0 * xi2 + xi3)
+        n3 = 3.0 * xi2 - 2.0 * xi3
+        n4 = length * (xi3 - xi2)
+    s = xi * (1.0 - xi)  # local_compliance(xi, length, EI, phi)
+    local = cube * s * (4.0 * s * s + phi * (1.0 + s) + phi * phi) / (12.0 * mesh[3] * (1.0 + phi))
+    return e, n1, n2, n3, n4, local
+
+
+@njit("void(float64[::1], float64[:, ::1], float64[::1])", cache=True)
+def force_weights(forces, influence_weights, weights):
+    """``weights = forces @ influence_weights`` (the commit's weights), summed in wheel order."""
+    for r in range(weights.shape[0]):
+        total = 0.0
+        for j in range(forces.shape[0]):
+            total += forces[j] * influence_weights[j, r]
+        weights[r] = total
+
+
+@njit("void(float64[::1], float64[::1], float64[:, ::1])", cache=True)
+def add_local_deflection(forces, local, out):
+    """``out[0, j] += c(xi_j) F_j``: the local deflection under each wheel (once)."""
+    for j in range(forces.shape[0]):
+        out[0, j] += local[j] * forces[j]
+
+
+@njit("void(float64[:, ::1], int64[::1], int64[::1], float64[::1], int64, int64, float64[::1], "
+      "float64[::1])", cache=True)
+def record_loads(state, indptr, indices, values, sleepers, monitor, peaks, monitor_loads):
+    """``TrackModel.record_loads`` without hanging sleepers: every sleeper's pad and support
+    force ``loads @ [u, u']`` [N] (CSR rows ``indptr``, ``indices`` int64, ``values`` float64;
+    2 sleepers rows, pad then support), summed as scipy's CSR product; the running maxima
+    ``peaks`` ``[max pad, its sleeper, max support, its sleeper]`` updated in place as
+    ``record_loads`` (the first largest, or the first NaN, as ``argmax``); the monitor sleeper's
+    pad and support forces into ``monitor_loads`` (2,)."""
+    n = state.shape[1]
+    best = np.empty(2)
+    where = np.zeros(2, dtype=np.int64)
+    for row in range(2 * sleepers):
+        total = 0.0
+        for k in range(indptr[row], indptr[row + 1]):
+            column = indices[k]
+            total += values[k] * (state[0, column] if column < n else state[1, column - n])
+        side = 0 if row < sleepers else 1
+        sleeper = row - side * sleepers
+        if sleeper == 0 or (not np.isnan(best[side]) and (total > best[side] or np.isnan(total))):
+            best[side], where[side] = total, sleeper
+        if sleeper == monitor:
+            monitor_loads[side] = total
+    for side in range(2):
+        if not best[side] <= peaks[2 * side]:  # also when the peak is still NaN
+            peaks[2 * side], peaks[2 * side + 1] = best[side], where[side]
+
+
+@njit("void(float64[:, ::1], float64[::1], float64[::1], float64[::1])", cache=True)
+def fmu_report(out, monitor_loads, peaks, report):
+    """The track FMU's outputs in their order: ``[zr_1..m, vr_1..m, z_rail_mon, a_rail_mon,
+    z_sleeper_mon, a_sleeper_mon, pad_force_mon, support_force_mon, peaks(4)]`` from the step's
+    ``out`` (3, m + 2) (wheels, monitor point, its sleeper)."""
+    m = out.shape[1] - 2
+    for j in range(m):
+        report[j], report[m + j] = out[0, j], out[1, j]
+    report[2 * m], report[2 * m + 1] = out[0, m], out[2, m]
+    report[2 * m + 2], report[2 * m + 3] = out[0, m + 1], out[2, m + 1]
+    report[2 * m + 4], report[2 * m + 5] = monitor_loads[0], monitor_loads[1]
+    for k in range(4):
+        report[2 * m + 6 + k] = peaks[k]
+
+
 # ---------------------------------------------------------------------------------------------
 # Compiled entry points
 
@@ -326,6 +432,25 @@ class Kernels:
       response only when ``fresh`` (else ``free`` holds it for this start state and h), the
       commit with ``weights``, and the new ``[u, u', u'']`` at the points in ``out`` (3,
       points).
+    - ``track_step(state, h, fresh, inputs, arrays, peaks, record)``: the whole step of
+      ``TrackModel.step`` and the FMU's doStep in one call: per wheel the element, shape
+      functions and local compliance (:func:`wheel_geometry`; the element's rows of
+      ``K_eff^-1`` refreshed when the wheel entered another one), the commit weights, the free
+      response only when ``fresh``, the commit, ``[u, u', u'']`` at the points with the local
+      deflection ``c(xi_j) F_j`` added under the wheels, and, when ``record``, the load
+      recording (:func:`record_loads`) and the FMU outputs (:func:`fmu_report`).  Types:
+      ``state`` float64 (3, n), ``h`` float64, ``fresh`` and ``record`` bool, ``inputs``
+      float64 (2, m) (positions [m], forces [N]), ``peaks`` float64 (4,), and ``arrays`` the
+      tuple (kept by ``TrackModel._step_arrays``) of ``diagonals`` f8 (q, n), ``offsets`` i8
+      (q,), ``sources`` i8 (q,), ``forward`` f8 (n, kd), ``backward`` f8 (n, kd), ``pivots``
+      f8 (n,), ``free`` f8 (n,), ``history`` f8 (2, n + 2k), ``rows`` f8 (4m, n),
+      ``elements`` i8 (m,) (the cached rows' elements, -1: none), ``element_dofs`` i8 (E, 4),
+      ``mesh`` f8 (4,), ``nodes`` f8 (E + 1,), ``table`` f8 (E, 3) (:func:`wheel_geometry`),
+      ``influence_weights`` f8 (m, 4m), ``weights`` f8 (4m,), ``local`` f8 (m,),
+      ``point_dofs`` i8 (4m + 5,), ``point_weights`` f8 (4m + 5, m + 2), ``out`` f8
+      (3, m + 2), ``indptr`` i8 (2 sleepers + 1,), ``indices`` i8, ``values`` f8 (the load
+      map, CSR), ``load_index`` i8 (2,) (sleepers, monitor sleeper), ``monitor_loads`` f8 (2,),
+      ``report`` f8 (2m + 10,).  All C-contiguous.
     """
 
     def __init__(self, bandwidth, **entry_points):
@@ -376,5 +501,38 @@ def _entry_points(KD):
         commit(state, h, free, rows, weights, history[0, (history.shape[1] - n) // 2:(history.shape[1] + n) // 2])
         gather(state, point_dofs, point_weights, out)
 
+    @njit(cache=True, fastmath=FASTMATH)
+    def track_step_(state, h, fresh, inputs, arrays, peaks, record):
+        kd = KD if KD else arrays[3].shape[1]
+        (diagonals, offsets, sources, forward, backward, pivots, free, history, rows, elements,
+         element_dofs, mesh, nodes, table, influence_weights, weights, local, point_dofs,
+         point_weights, out, indptr, indices, values, load_index, monitor_loads, report) = arrays
+        positions, forces = inputs[0], inputs[1]
+        for j in range(positions.shape[0]):
+            e, n1, n2, n3, n4, c = wheel_geometry(positions[j], mesh, nodes, table)
+            if e != elements[j]:  # the wheel entered another element: its rows of K_eff^-1
+                dofs = element_dofs[e]
+                for k in range(4):
+                    point_dofs[4 * j + k] = dofs[k]
+                inverse_rows(forward, backward, pivots, dofs, rows[4 * j:4 * j + 4], kd)
+                elements[j] = e
+            influence_weights[j, 4 * j], influence_weights[j, 4 * j + 1] = n1, n2
+            influence_weights[j, 4 * j + 2], influence_weights[j, 4 * j + 3] = n3, n4
+            point_weights[4 * j, j], point_weights[4 * j + 1, j] = n1, n2
+            point_weights[4 * j + 2, j], point_weights[4 * j + 3, j] = n3, n4
+            local[j] = c
+        force_weights(forces, influence_weights, weights)
+        if fresh:
+            free_response(state, h, diagonals, offsets, sources, forward, backward, pivots,
+                          free, history, kd)
+        n = state.shape[1]  # the interior of history is free once the free response is formed
+        commit(state, h, free, rows, weights, history[0, (history.shape[1] - n) // 2:(history.shape[1] + n) // 2])
+        gather(state, point_dofs, point_weights, out)
+        add_local_deflection(forces, local, out)
+        if record:
+            record_loads(state, indptr, indices, values, load_index[0], load_index[1], peaks,
+                         monitor_loads)
+            fmu_report(out, monitor_loads, peaks, report)
+
     return Kernels(KD, solve=solve_, inverse_rows=inverse_rows_, free_response=free_response_,
-                   fmu_step=fmu_step_, commit=commit, point_response=point_response)
+                   fmu_step=fmu_step_, track_step=track_step_, commit=commit, point_response=point_response)

@@ -831,6 +831,22 @@ def upper_band(matrix) -> np.ndarray:
     return ab
 
 
+def _step_geometry(mesh: TrackMesh) -> tuple:
+    """``(element_dofs, mesh, nodes, table)``: the mesh as the fused step's geometry takes it
+    (:func:`railjoint_track.kernels.wheel_geometry`): the values ``TrackMesh.element_at`` gives,
+    per element ``[length, phi or 0, length**3]`` (Python's power, as ``local_compliance``)."""
+    lengths = ([mesh.element_length] * mesh.elements if mesh.uniform
+               else [float(length) for length in mesh.element_lengths])
+    if mesh.phi is None:
+        phis = [0.0] * mesh.elements
+    else:
+        phis = [mesh.phi] * mesh.elements if mesh.uniform else [float(phi) for phi in mesh.element_phis]
+    table = np.array([[length, phi, length**3] for length, phi in zip(lengths, phis)]).reshape(-1, 3)
+    flags = [mesh.element_length, float(mesh.uniform), float(mesh.phi is not None), mesh.bending_stiffness]
+    return (np.ascontiguousarray(mesh.element_dofs, dtype=np.int64), np.array(flags, dtype=float),
+            np.ascontiguousarray(mesh.positions, dtype=float), table)
+
+
 class TrackModel:
     """The track (any :class:`TrackParameters` variant), stepped in time under moving wheel loads.
 
@@ -860,6 +876,8 @@ class TrackModel:
         nearest = int(np.argmin(np.abs(self.mesh.sleeper_positions - params.monitor_position)))
         self._monitor_sleeper = self.mesh.sleeper_dofs[nearest]
         self._phi = self.mesh.phi  # None: Euler-Bernoulli (Hermite shape functions)
+        self._geometry = _step_geometry(self.mesh)
+        self._step_arrays = None  # the fused step's arrays (kernels track_step), per h and wheels
         self._setup_loads(nearest)
         self._setup_gaps(M, C, K)
 
@@ -1010,16 +1028,17 @@ class TrackModel:
             self._kernels.solve(*self._factor, self._gap_response)
         self._wheels = None  # the cached rows of K_eff^-1 depend on h and the contact set
         self._free_key = None
+        self._step_arrays = None
         self._step_size = h
 
     def _allocate(self, wheels: int) -> None:
         """Work arrays for ``wheels`` positions."""
         n, m = self.mesh.size, wheels
-        self._elements = [-1] * m            # element under each wheel, of the cached rows
+        self._elements = np.full(m, -1, dtype=np.int64)  # element under each wheel, of the cached rows
         self._rows = np.empty((4 * m, n))    # K_eff^-1 rows of those elements' DOFs
         self._influence_weights = np.zeros((m, 4 * m))  # shape functions, block diagonal
         self._weights = np.zeros(4 * m)      # forces times shape functions, for the commit
-        self._local = [0.0] * m              # the wheels' local compliances c(xi)
+        self._local = np.zeros(m)            # the wheels' local compliances c(xi)
         # points: the m wheels, the monitor point, its sleeper
         dofs, shape = self._monitor
         self._point_dofs = np.concatenate([np.zeros(4 * m, dtype=np.int64), dofs,
@@ -1029,8 +1048,11 @@ class TrackModel:
         self._point_weights[4 * m + 4, m + 1] = 1.0
         self._points = np.empty((4 + m, m + 2))
         self._outputs = np.empty((3, m + 2))
+        self._inputs = np.empty((2, m))      # the fused step's positions and forces
+        self._report = np.empty(2 * m + 10)  # its FMU outputs (fmu_step)
         self._positions = None
         self._points_key = None
+        self._step_arrays = None
         self._wheels = m
 
     def _ready(self, h: float, positions) -> bool:
@@ -1123,7 +1145,7 @@ class TrackModel:
     def local_compliance(self) -> list:
         """``c(xi_j)`` [m/N] of the positions of the latest step or response: the rail under wheel
         j deflects ``N(x_j) u + c(xi_j) F_j`` (:func:`railjoint_track.beam.local_compliance`)."""
-        return self._local
+        return self._local.tolist()
 
     def kernel_arrays(self, h: float) -> dict:
         """The arrays the compiled step works on, for a solver that runs its own compiled loop
@@ -1180,18 +1202,19 @@ class TrackModel:
         return out
 
     def _step(self, h: float, positions, forces) -> np.ndarray:
-        """One step with the current contact set (:meth:`step`): one compiled call
-        (:func:`railjoint_track.kernels.compiled` ``fmu_step``): the free response unless cached
-        for this start state, h and contact set, the commit, the outputs."""
+        """One step with the current contact set (:meth:`step`).  Without hanging sleepers one
+        compiled call (:meth:`_fused_step`); with them the geometry here and the fused
+        ``fmu_step`` kernel: the free response unless cached for this start state, h and contact
+        set, the commit, the outputs."""
+        if self._gaps is None:
+            self._fused_step(h, positions, forces, False)
+            return self._outputs.copy()
         fresh = self._ready(h, positions)
-        if fresh and self._gaps is not None:
+        if fresh:
             self._free_response(h)  # with the closed gaps' load: not in the fused step
-            fresh = False
         np.dot(forces, self._influence_weights, out=self._weights)
         diagonals, offsets, sources, _ = self._operator
-        if fresh:
-            self._free_key = (self.state_id, h, self.contact)  # of the start state, restorable
-        self._kernels.fmu_step(self.state, h, fresh, diagonals, offsets, sources, *self._factor,
+        self._kernels.fmu_step(self.state, h, False, diagonals, offsets, sources, *self._factor,
                                self._free, self._history, self._rows, self._weights,
                                self._point_dofs, self._point_weights, self._outputs)
         self.state_id = next(_state_ids)
@@ -1199,6 +1222,55 @@ class TrackModel:
         for j, force in enumerate(forces):
             out[0, j] += self._local[j] * force
         return out
+
+    def _fused_step(self, h: float, positions, forces, record: bool) -> None:
+        """The step without hanging sleepers as one compiled call (:func:`railjoint_track.kernels`
+        ``track_step``): the wheels' geometry (and their rows of ``K_eff^-1`` when a wheel
+        entered another element), the free response unless cached for this start state and h,
+        the commit, the outputs with the local deflection into ``_outputs`` and, if ``record``,
+        the load recording (:meth:`record_loads`) and the FMU outputs into ``_report``."""
+        if h != self._step_size:
+            self._prepare(h)
+        if len(positions) != self._wheels:
+            self._allocate(len(positions))
+        arrays = self._step_arrays or self._build_step_arrays()
+        key = (self.state_id, h, self.contact)
+        fresh = key != self._free_key
+        self._free_key = key  # of the start state, restorable
+        inputs = self._inputs
+        inputs[0], inputs[1] = positions, forces
+        self._kernels.track_step(self.state, h, fresh, inputs, arrays, self.load_peaks, record)
+        self._positions = tuple(positions)  # the geometry arrays are of these positions now
+        self.state_id = next(_state_ids)
+
+    def _build_step_arrays(self) -> tuple:
+        """The arrays of the fused step, in the order ``kernels`` ``track_step`` takes them."""
+        diagonals, offsets, sources, _ = self._operator
+        element_dofs, mesh, nodes, table = self._geometry
+        self._step_arrays = (diagonals, offsets, sources, *self._factor, self._free, self._history,
+                             self._rows, self._elements, element_dofs, mesh, nodes, table,
+                             self._influence_weights, self._weights, self._local, self._point_dofs,
+                             self._point_weights, self._outputs, *self._load_map, self._report)
+        return self._step_arrays
+
+    def fmu_step(self, h: float, positions, forces) -> np.ndarray:
+        """:meth:`step`, then :meth:`record_loads`, for the track FMU: returns its outputs
+        ``[zr_1..m, vr_1..m, z_rail_mon, a_rail_mon, z_sleeper_mon, a_sleeper_mon,
+        pad_force_mon, support_force_mon, max_pad_force, max_pad_force_sleeper,
+        max_support_force, max_support_force_sleeper]`` (a view, valid until the next step).
+        Without hanging sleepers this is one compiled call."""
+        if self._gaps is None:
+            self._fused_step(h, positions, forces, True)
+            return self._report
+        out = self.step(h, positions, forces)
+        pad, support = self.record_loads()
+        report = self._report
+        m = out.shape[1] - 2
+        report[:m], report[m:2 * m] = out[0, :m], out[1, :m]
+        report[2 * m:2 * m + 4] = out[0, m], out[2, m], out[0, m + 1], out[2, m + 1]
+        report[2 * m + 4:2 * m + 6] = pad, support
+        report[2 * m + 6:] = self.load_peaks
+        return report
 
     def rail_displacement(self, x: float, force: float = 0.0) -> float:
         """Rail deflection at position x [m], interpolated with the element's deflection shape
@@ -1231,6 +1303,10 @@ class TrackModel:
         self._monitor_loads = self._loads[[monitor, self._sleepers + monitor]]
         self._monitor_index = monitor
         self._load_buffer = np.empty(self._loads.shape[0])
+        loads = self._loads
+        self._load_map = (loads.indptr.astype(np.int64), loads.indices.astype(np.int64),
+                          np.ascontiguousarray(loads.data, dtype=float),
+                          np.array([self._sleepers, monitor], dtype=np.int64), np.zeros(2))
         #: running maxima over the run: [max pad force [N], its sleeper index, max support
         #: force [N], its sleeper index], from :meth:`set_static` (which restarts them) and every
         #: :meth:`record_loads`; NaN before.  Part of the model's state: save and restore it
