@@ -8,6 +8,7 @@ The profile is built from the parameters when an output is first read after a pa
 (in initialization mode), and at ``fmi2ExitInitializationMode``, which refuses invalid ones.
 """
 from dataclasses import fields
+from operator import itemgetter
 
 from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave,
                        Fmi2Variability, Integer, Real, String)
@@ -67,6 +68,10 @@ UNITS.update({name: spec[2] for name, spec in PROFILE_PARAMETERS.items() if spec
 UNITS.update({name: spec[0] for name, spec in OUTPUTS.items()})
 UNITS["joint_angle"] = "rad"
 FEEDTHROUGH = True  # the forces follow the inputs at once (see the module docstring)
+_inputs = itemgetter(*INPUTS)
+#: What changes after initialization (parameters are fixed): what a saved FMU state holds.
+_DYNAMIC = (*INPUTS, *OUTPUTS)
+_dynamic_values = itemgetter(*_DYNAMIC)
 
 
 class RailjointContact(Fmi2Slave):
@@ -128,13 +133,13 @@ class RailjointContact(Fmi2Slave):
         """``delta = zw - zr - irr(x)``, ``F = (delta/G)^(3/2)``: ``contact_force``'s arithmetic."""
         if self._dirty:
             self._update_profile()
-        v, irregularity, g = self.values, self._irregularity, self.values["hertz_constant"]
-        v["irr1"] = irr1 = irregularity(v["x1"])
-        v["delta1"] = delta1 = v["zw1"] - v["zr1"] - irr1
-        v["F1"] = hertz_force(delta1, g)
-        v["irr2"] = irr2 = irregularity(v["x2"])
-        v["delta2"] = delta2 = v["zw2"] - v["zr2"] - irr2
-        v["F2"] = hertz_force(delta2, g)
+        v, irregularity = self.values, self._irregularity
+        x1, x2, zw1, zw2, zr1, zr2 = _inputs(v)
+        irr1, irr2 = irregularity(x1), irregularity(x2)
+        delta1, delta2 = zw1 - zr1 - irr1, zw2 - zr2 - irr2
+        g = v["hertz_constant"]
+        v["F1"], v["F2"] = hertz_force(delta1, g), hertz_force(delta2, g)
+        v["delta1"], v["delta2"], v["irr1"], v["irr2"] = delta1, delta2, irr1, irr2
 
     def get_real(self, vrs):
         """Reals by value reference (pythonfmu's version loops over getters and type checks).
@@ -148,9 +153,7 @@ class RailjointContact(Fmi2Slave):
         return [values[names[vr]] for vr in vrs]
 
     def set_real(self, vrs, values):
-        mine, names = self.values, self._reals
-        for vr, value in zip(vrs, values):
-            mine[names[vr]] = value
+        self.values.update(zip(map(self._reals.__getitem__, vrs), values))
         if self._initialized:
             self._evaluate()
         else:  # parameters may be among them: evaluate (and build the profile) when read
@@ -166,5 +169,20 @@ class RailjointContact(Fmi2Slave):
         self._initialized = True
 
     def do_step(self, current_time, step_size):
-        self._evaluate()
+        if self._dirty:  # else the outputs already follow the inputs (set_real evaluated them)
+            self._evaluate()
         return True
+
+    def _get_fmu_state(self):
+        """The inputs and outputs once initialized (the parameters are fixed then; the contact
+        has no other state), else every value."""
+        if self._initialized:
+            return _dynamic_values(self.values)
+        return dict(self.values)
+
+    def _set_fmu_state(self, state):
+        if isinstance(state, dict):
+            self.values.update(state)
+            self._dirty = True
+        else:
+            self.values.update(zip(_DYNAMIC, state))

@@ -32,6 +32,7 @@ own (FMUs of different railjoint versions in one process).
 import hashlib
 import math
 from dataclasses import fields
+from operator import itemgetter
 from pathlib import Path
 
 from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave,
@@ -97,6 +98,12 @@ OUTPUTS = {
     "max_support_force": ("N", "Largest support force of any sleeper so far"),
     "max_support_force_sleeper": ("", "Sleeper index (0..bays) of max_support_force"),
 }
+#: The outputs in the order of :meth:`railjoint_track.track.TrackModel.fmu_step`'s report.
+OUTPUT_NAMES = tuple(OUTPUTS)
+#: What changes after initialization (parameters are fixed): what a saved FMU state holds.
+_DYNAMIC = (*INPUTS, *OUTPUTS)
+_dynamic_values = itemgetter(*_DYNAMIC)
+
 #: Each output's direct dependencies on the inputs (for ``ModelStructure/Outputs``): the rail
 #: under a wheel follows its position and, through the local deflection, its force.
 WHEEL_FEEDTHROUGH = {"zr1": ("x1", "F1"), "zr2": ("x2", "F2"), "vr1": ("x1",), "vr2": ("x2",)}
@@ -168,9 +175,7 @@ class TrackSlave(Fmi2Slave):
         return [values[names[vr]] for vr in vrs]
 
     def set_real(self, vrs, values):
-        mine, names = self.values, self._reals
-        for vr, value in zip(vrs, values):
-            mine[names[vr]] = value
+        self.values.update(zip(map(self._reals.__getitem__, vrs), values))
         if self._initializing:
             self._stale = True
         else:
@@ -238,28 +243,25 @@ class TrackSlave(Fmi2Slave):
         x1, x2 = v["x1"], v["x2"]
         if not (0.0 <= x1 <= self._length and 0.0 <= x2 <= self._length):
             self._check_positions()
-        # [u, u', u''] at the two wheels, the monitor point and its sleeper
-        (zr1, zr2, z_mon, z_sleeper), (vr1, vr2, _, _), (_, _, a_mon, a_sleeper) = self.model.step(
-            step_size, (x1, x2), (v["F1"], v["F2"])).tolist()
-        v["zr1"], v["zr2"], v["vr1"], v["vr2"] = zr1, zr2, vr1, vr2
-        v["z_rail_mon"], v["a_rail_mon"], v["z_sleeper_mon"], v["a_sleeper_mon"] = (
-            z_mon, a_mon, z_sleeper, a_sleeper)
-        v["pad_force_mon"], v["support_force_mon"] = self.model.record_loads()
-        self._load_outputs()
+        # the step and the load recording, one compiled call: every output, in OUTPUTS' order
+        v.update(zip(OUTPUT_NAMES, self.model.fmu_step(step_size, (x1, x2), (v["F1"], v["F2"])).tolist()))
         self._inputs_changed = False
         return True
 
     def _get_fmu_state(self):
+        """What a restore needs: the track state (its id brings the cached free response back),
+        the running load maxima, the inputs and outputs (all values in initialization mode,
+        where parameters may still change), whether inputs were set after the outputs."""
         model = self.model
-        return (model.state.copy(), model.state_id, dict(self.values), self._inputs_changed,
-                model.load_peaks.copy())
+        values = dict(self.values) if self._initializing else _dynamic_values(self.values)
+        return model.state.copy(), model.state_id, values, self._inputs_changed, model.load_peaks.copy()
 
     def _set_fmu_state(self, state):
         arrays, state_id, values, inputs_changed, peaks = state
         self.model.state[:] = arrays
         self.model.state_id = state_id
         self.model.load_peaks[:] = peaks
-        self.values.update(values)
+        self.values.update(values if isinstance(values, dict) else zip(_DYNAMIC, values))
         # outputs saved after an input was set are recomputed from the restored inputs
         self._inputs_changed = inputs_changed
 
