@@ -1,8 +1,9 @@
 """Compiled (numba) kernels of the track's Newmark step: band products, banded Cholesky solves,
 the force-free response, the commit with cached response rows, and the fused FMU step.
 
-:class:`railjoint_track.track.TrackModel` assembles the matrices and keeps the geometry (which
-element each wheel is on, its shape functions); these kernels do the arithmetic over the DOFs.
+:class:`railjoint_track.track.TrackModel` assembles the matrices; these kernels do the arithmetic
+over the DOFs and, in the fused step (``track_step``), the wheels' geometry (which element each
+wheel is on, its shape functions, its local compliance) and the load recording.
 The step they compute is the track model's average-acceleration Newmark step (see
 :mod:`railjoint_track.track`): with ``K_eff = K + 2/h C + 4/h^2 M = V^T D^2 V`` (V unit upper
 triangular, banded),

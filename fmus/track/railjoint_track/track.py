@@ -100,8 +100,11 @@ the wheel forces, which the model exploits: the force-free part costs one banded
 banded solve, the forced part a few cached rows of ``K_eff^-1`` (refreshed when a wheel enters
 another element), and the update with given forces is ``u1 = u_free + sum_r w_r R_r`` (the rows
 R_r weighted by the forces times the shape functions) and the Newmark v1, a1.  The arithmetic
-over the DOFs is compiled (:mod:`railjoint_track.kernels`, numba); this model assembles, keeps the
-geometry and calls it.
+over the DOFs is compiled (:mod:`railjoint_track.kernels`, numba); this model assembles and calls
+it.  Without hanging sleepers a step is one compiled call (``track_step``): the wheels' geometry
+(element, shape functions, ``c(xi)``, the rows' refresh), the step, the outputs and, for the FMU
+(:meth:`TrackModel.fmu_step`), the load recording; with hanging sleepers the geometry and the
+contact-set iteration stay in Python (:meth:`TrackModel._locate`, :meth:`TrackModel.step`).
 """
 import itertools
 import math
