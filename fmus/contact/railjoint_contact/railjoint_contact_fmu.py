@@ -153,7 +153,9 @@ class RailjointContact(Fmi2Slave):
         return [values[names[vr]] for vr in vrs]
 
     def set_real(self, vrs, values):
-        self.values.update(zip(map(self._reals.__getitem__, vrs), values))
+        mine, names = self.values, self._reals
+        for vr, value in zip(vrs, values):  # a loop: faster than dict.update(zip(map(...))) here
+            mine[names[vr]] = value
         if self._initialized:
             self._evaluate()
         else:  # parameters may be among them: evaluate (and build the profile) when read

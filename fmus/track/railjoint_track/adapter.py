@@ -98,8 +98,6 @@ OUTPUTS = {
     "max_support_force": ("N", "Largest support force of any sleeper so far"),
     "max_support_force_sleeper": ("", "Sleeper index (0..bays) of max_support_force"),
 }
-#: The outputs in the order of :meth:`railjoint_track.track.TrackModel.fmu_step`'s report.
-OUTPUT_NAMES = tuple(OUTPUTS)
 #: What changes after initialization (parameters are fixed): what a saved FMU state holds.
 _DYNAMIC = (*INPUTS, *OUTPUTS)
 _dynamic_values = itemgetter(*_DYNAMIC)
@@ -175,7 +173,9 @@ class TrackSlave(Fmi2Slave):
         return [values[names[vr]] for vr in vrs]
 
     def set_real(self, vrs, values):
-        self.values.update(zip(map(self._reals.__getitem__, vrs), values))
+        mine, names = self.values, self._reals
+        for vr, value in zip(vrs, values):  # a loop: faster than dict.update(zip(map(...))) here
+            mine[names[vr]] = value
         if self._initializing:
             self._stale = True
         else:
@@ -244,7 +244,11 @@ class TrackSlave(Fmi2Slave):
         if not (0.0 <= x1 <= self._length and 0.0 <= x2 <= self._length):
             self._check_positions()
         # the step and the load recording, one compiled call: every output, in OUTPUTS' order
-        v.update(zip(OUTPUT_NAMES, self.model.fmu_step(step_size, (x1, x2), (v["F1"], v["F2"])).tolist()))
+        # (unpacked into the dict: faster than dict.update(zip(...)))
+        (v["zr1"], v["zr2"], v["vr1"], v["vr2"], v["z_rail_mon"], v["a_rail_mon"], v["z_sleeper_mon"],
+         v["a_sleeper_mon"], v["pad_force_mon"], v["support_force_mon"], v["max_pad_force"],
+         v["max_pad_force_sleeper"], v["max_support_force"], v["max_support_force_sleeper"]) = (
+            self.model.fmu_step(step_size, (x1, x2), (v["F1"], v["F2"])).tolist())
         self._inputs_changed = False
         return True
 

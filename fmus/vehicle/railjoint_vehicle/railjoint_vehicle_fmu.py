@@ -9,8 +9,6 @@ numpy state, so a master can roll back and repeat a step exactly.
 from dataclasses import fields
 from operator import itemgetter
 
-import numpy as np
-
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 
 from railjoint_vehicle.vehicle import (VehicleModel, VehicleParameters, check_vehicle_parameters,
@@ -47,9 +45,6 @@ UNITS = {name: spec[0] for name, spec in {**PARAMETERS, **INITIAL, **OUTPUTS}.it
 UNITS.update({name: spec[1] for name, spec in INPUTS.items()})
 UNITS["static_wheel_load"] = "N"
 FEEDTHROUGH = False  # the outputs change only in fmi2DoStep (and initialization)
-#: The outputs read from the state ``[q, q', q'']`` (flat indices into its (3, 5) array).
-_PUBLISHED = ("zc", "zt", "beta_t", "zw1", "zw2", "vw1", "vw2")
-_PUBLISHED_INDEX = np.array([0, 1, 2, 3, 4, 8, 9])
 #: What changes after initialization (parameters are fixed): what a saved FMU state holds.
 _DYNAMIC = (*INPUTS, *OUTPUTS)
 _dynamic_values = itemgetter(*_DYNAMIC)
@@ -101,8 +96,10 @@ class RailjointVehicle(Fmi2Slave):
         v["x2"] = v["x1"] - 2.0 * v["half_wheelbase"]
 
     def _publish(self):
+        (zc, zt, beta, zw1, zw2), velocity = self.model.state[:2].tolist()
         v = self.values
-        v.update(zip(_PUBLISHED, self.model.state.take(_PUBLISHED_INDEX).tolist()))
+        v["zc"], v["zt"], v["beta_t"], v["zw1"], v["zw2"] = zc, zt, beta, zw1, zw2
+        v["vw1"], v["vw2"] = velocity[3], velocity[4]
         v["x1"], v["x2"] = self.model.wheel_positions()
 
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -119,7 +116,9 @@ class RailjointVehicle(Fmi2Slave):
         return [values[names[vr]] for vr in vrs]
 
     def set_real(self, vrs, values):
-        self.values.update(zip(map(self._reals.__getitem__, vrs), values))
+        mine, names = self.values, self._reals
+        for vr, value in zip(vrs, values):  # a loop: faster than dict.update(zip(map(...))) here
+            mine[names[vr]] = value
         if self.model is None:  # until initialized, the outputs and P0 follow the parameters
             self._publish_initial()
 
