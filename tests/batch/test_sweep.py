@@ -319,10 +319,10 @@ def test_warm_kernels_compiles_in_the_parent_and_never_raises():
         broken = sweep.complete({"simulation": {"solver": "monolithic"}})
         broken["track"]["bays"] = -1
         band = TrackModel(scenario.track_parameters(cosim_case)).bandwidth
-        assert not kernels.compiled(band).fmu_step.signatures
+        assert not kernels.compiled(band).track_step.signatures
         assert not monolithic_loop.compiled(band).signatures
         sweep.warm_kernels([broken, cosim_case, mono_case])
-        assert kernels.compiled(band).fmu_step.signatures
+        assert kernels.compiled(band).track_step.signatures
         assert monolithic_loop.compiled(band).signatures
     """
     import subprocess
