@@ -1245,6 +1245,7 @@ class TrackModel:
         entered another element), the free response unless cached for this start state and h,
         the commit, the outputs with the local deflection into ``_outputs`` and, if ``record``,
         the load recording (:meth:`record_loads`) and the FMU outputs into ``_report``."""
+        h = float(h)  # the bound compiled entry takes a float64 (an int h would truncate there)
         if h != self._step_size:
             self._prepare(h)
         if len(positions) != self._wheels:
