@@ -7,6 +7,7 @@ initialization mode.  ``fmi2GetFMUstate`` saves the hidden
 numpy state, so a master can roll back and repeat a step exactly.
 """
 from dataclasses import fields
+from operator import itemgetter
 
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 
@@ -44,6 +45,9 @@ UNITS = {name: spec[0] for name, spec in {**PARAMETERS, **INITIAL, **OUTPUTS}.it
 UNITS.update({name: spec[1] for name, spec in INPUTS.items()})
 UNITS["static_wheel_load"] = "N"
 FEEDTHROUGH = False  # the outputs change only in fmi2DoStep (and initialization)
+#: What changes after initialization (parameters are fixed): what a saved FMU state holds.
+_DYNAMIC = (*INPUTS, *OUTPUTS)
+_dynamic_values = itemgetter(*_DYNAMIC)
 
 
 class RailjointVehicle(Fmi2Slave):
@@ -113,7 +117,7 @@ class RailjointVehicle(Fmi2Slave):
 
     def set_real(self, vrs, values):
         mine, names = self.values, self._reals
-        for vr, value in zip(vrs, values):
+        for vr, value in zip(vrs, values):  # a loop: faster than dict.update(zip(map(...))) here
             mine[names[vr]] = value
         if self.model is None:  # until initialized, the outputs and P0 follow the parameters
             self._publish_initial()
@@ -142,10 +146,12 @@ class RailjointVehicle(Fmi2Slave):
         return True
 
     def _get_fmu_state(self):
-        return self.model.state.copy(), self.model.time, dict(self.values)
+        """What a restore needs: the state, the time, the inputs and outputs (the parameters
+        are fixed once the model exists)."""
+        return self.model.state.copy(), self.model.time, _dynamic_values(self.values)
 
     def _set_fmu_state(self, state):
         arrays, time, values = state
         self.model.state[:] = arrays
         self.model.time = time
-        self.values.update(values)
+        self.values.update(zip(_DYNAMIC, values))
