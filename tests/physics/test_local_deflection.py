@@ -338,8 +338,11 @@ def _digest(*arrays):
 
 #: (matrices, static state, state after 20 steps) of the code before pad_width and the local
 #: deflection (commit b5fd776): the body of the test below without ``pad_width=0.0``, printing
-#: the tuple instead of asserting it, run there with ``.venv/bin/python`` on this machine (the
-#: digests are of its numpy/LAPACK builds).
+#: the tuple instead of asserting it, run there with ``.venv/bin/python``.  Only the matrix
+#: digest is compared: the assembly is plain numpy arithmetic, the same bits on every x86-64
+#: machine, while the static solve goes through LAPACK, whose kernels differ between CPUs (the
+#: static digest of the development machine's Intel Xeon differs on an AMD EPYC), so the
+#: static state is checked against a dense solve of the same (bit-identical) matrices.
 BEFORE = {
     ("euler-bernoulli", 2): ("ea7973ec800eafa2", "cf3934087aa7a382", "87b43f80eef97ce2"),
     ("euler-bernoulli", 3): ("9826c4e7e185e3b4", "be774eacd104d854", "bbb8c6844a8a7b65"),
@@ -355,12 +358,14 @@ def test_zero_pad_width_is_bit_identical_to_point_pads(beam, layers):
     m = TrackModel(TrackParameters(beam=beam, layers=layers, pad_width=0.0))
     matrices = _digest(*m.matrices())
     m.set_static((11.7, 9.9), (110e3, 100e3))
-    static = _digest(m.state)
-    assert (matrices, static) == BEFORE[beam, layers][:2]
+    assert matrices == BEFORE[beam, layers][0]
+    M, C, K = (dense(a) for a in m.matrices())
+    static = np.linalg.solve(K, m.load_vector((11.7, 9.9), (110e3, 100e3)))
+    assert np.abs(m.state[0] - static).max() <= 1e-11 * np.abs(static).max()
+    assert not m.state[1:].any()
     # the stepping arithmetic is compiled since (railjoint_track.kernels): the stepped state is
     # no longer bit for bit the old one, so it is checked against the dense Newmark step of the
     # same (bit-identical) matrices, to round-off
-    M, C, K = (dense(a) for a in m.matrices())
     state, h = m.state.copy(), 2e-5
     k_eff = K + 2 / h * C + 4 / h**2 * M
     for n in range(20):
