@@ -91,7 +91,8 @@ def test_track_entry_points_get_the_declared_types(monkeypatch):
             x = 11.7 + 0.3 * n
             model.point_response(H, (x, x - 1.8))
             model.step(H, (x, x - 1.8), (1.1e5, 1.1e5))
-    assert {"fmu_step", "point_response", "inverse_rows", "solve", "free_response"} <= set(calls)
+            model.fmu_step(H, (x, x - 1.8), (1.1e5, 1.1e5))
+    assert {"track_step", "fmu_step", "point_response", "inverse_rows", "solve", "free_response"} <= set(calls)
     for name, argument_lists in calls.items():
         for args in argument_lists:
             assert typed(args) == declared(kernels.SIGNATURES[name]), name
@@ -186,6 +187,29 @@ def test_track_entry_points_equal_the_jit_bit_for_bit(built, options):
         results.append((x, rows, free, points, stepped, outputs, committed))
     for a, b in zip(*results):
         assert (a == b).all()
+
+
+@pytest.mark.parametrize("options", TRACKS, ids=["two-layer", "timoshenko", "three-layer",
+                                                  "three-layer-timoshenko", "hanging-sleepers"])
+def test_track_fmu_steps_equal_the_jit_bit_for_bit(built, options, monkeypatch):
+    """TrackModel.fmu_step over a wheel passage (element changes, loads, the FMU's outputs) on
+    the module's entry points and on the JIT's: every state and every output equal."""
+    runs = []
+    for source in (kernels.compiled, kernels.jit_compiled):
+        monkeypatch.setattr(kernels, "compiled", source)
+        model = TrackModel(TrackParameters(**options))
+        assert model._kernels.ahead_of_time == (source is not kernels.jit_compiled)
+        model.set_static((11.7, 9.9), (1.1e5, 1.1e5))
+        reports = []
+        for n in range(1500):
+            x = 11.7 + 27.78 * H * n
+            force = 1.1e5 * (1.0 + 0.3 * np.sin(n / 50.0))
+            reports.append(model.fmu_step(H, (x, x - 1.8), (force, 0.9 * force)).copy())
+        runs.append((model.state.copy(), np.array(reports)))
+        monkeypatch.undo()
+    (state_ahead, reports_ahead), (state_jit, reports_jit) = runs
+    assert (state_ahead == state_jit).all()
+    assert (reports_ahead == reports_jit).all()
 
 
 def test_monolithic_loop_equals_the_jit_bit_for_bit(built, monkeypatch):
