@@ -22,7 +22,9 @@ the track the wheel positions at ``t_k``.  The force arrives ``2h`` after its st
 later than in the explicit scheme, which makes P1 come out high (README, "Other FMI tools",
 gives the measured numbers).  For comparing with such tools, not for results.
 
-The schemes are objects with ``step(n, h)`` in :mod:`railjoint.solvers.coupling`.
+The schemes are objects with ``step(n, h)`` and ``advance`` in :mod:`railjoint.solvers.coupling`;
+with pythonfmu FMUs the iterative scheme runs the steps that converge at their first iterate in
+a compiled loop on the FMI C functions (:mod:`railjoint.solvers.fast_path`), bit-identical.
 
 Initialization puts the coupled system in static equilibrium under gravity at t = 0: the track
 deflects under the static wheel loads ``P0`` (from the vehicle FMU), the wheels sit
@@ -37,7 +39,7 @@ from tqdm import tqdm
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
 from .coupling import SCHEMES
-from ..helpers import tick
+from ..helpers import PROGRESS_EVERY
 from ..errors import ContractError, SlaveError
 from ..results.run import COLUMNS, FORCES, RunResult
 from ..scenario import track_fmu
@@ -177,8 +179,11 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
 
 
 def _loop(system: CoupledFmus, scheme, data, iterations, h: float, bar) -> None:
-    """The time loop: one macro step of the coupling ``scheme`` and one output row per step."""
-    for n in range(len(iterations)):
-        time, forces, iterations[n] = scheme.step(n, h)
-        data[n + 1] = system.row(time, forces)
-        tick(bar, n)
+    """The time loop in chunks of :data:`~railjoint.helpers.PROGRESS_EVERY` macro steps of the
+    coupling ``scheme`` (:meth:`~railjoint.solvers.coupling.Scheme.advance`: one output row per
+    step); the bar moves, and a compiled stretch returns to Python (Ctrl-C), after each chunk."""
+    steps = len(iterations)
+    for start in range(0, steps, PROGRESS_EVERY):
+        stop = min(start + PROGRESS_EVERY, steps)
+        scheme.advance(start, stop, h, data, iterations)
+        bar.update(stop - start)

@@ -1,20 +1,36 @@
-"""The co-simulation's coupling schemes, one object each with ``step(n, h)``.
+"""The co-simulation's coupling schemes, one object each with ``step(n, h)`` and ``advance``.
 
 Each scheme advances the :class:`~railjoint.solvers.cosim.CoupledFmus` over macro step ``n``
 (``[n h, (n + 1) h]``) and returns the end time, the contact forces there and the number of
-coupling iterations it took; :func:`railjoint.solvers.cosim.run` records one row per step.
+coupling iterations it took; ``advance(start, stop, h, data, iterations)`` runs steps
+``start .. stop - 1`` and records one row per step (:meth:`Scheme.advance`; the iterative scheme
+runs the steps that converge at their first iterate compiled, :mod:`railjoint.solvers.fast_path`).
 
 - :class:`Iterative`: save both states, predict the forces, step, evaluate the contact, restore
   and repeat (IQN-ILS or Aitken accelerated) until ``max |F~ - F| <= tolerance * P0``;
 - :class:`Explicit`: one pass with the forces of the previous communication point;
 - :class:`Jacobi`: all FMUs in parallel from the previous point's values (as generic FMI tools).
 """
+import numpy as np
+
 from ..errors import ContractError, CouplingError
 from ..helpers import predict_force
 from .acceleration import accelerator
+from .fast_path import FirstIterates
 
 
-class Explicit:
+class Scheme:
+    """What the schemes share: the time loop over a range of steps."""
+
+    def advance(self, start: int, stop: int, h: float, data, iterations) -> None:
+        """Macro steps ``start .. stop - 1``: step ``n``'s iterations into ``iterations[n]``, its
+        :meth:`~railjoint.solvers.cosim.CoupledFmus.row` into ``data[n + 1]``."""
+        for n in range(start, stop):
+            time, forces, iterations[n] = self.step(n, h)
+            data[n + 1] = self.system.row(time, forces)
+
+
+class Explicit(Scheme):
     """Step vehicle and track once with the forces of the last point: first order in h."""
 
     def __init__(self, system, first_forces, simulation: dict, p0: float):
@@ -25,7 +41,7 @@ class Explicit:
         return (n + 1) * h, self.forces, 1
 
 
-class Jacobi:
+class Jacobi(Scheme):
     """Vehicle and track step in parallel from the previous point: over ``[t_k, t_k + h]`` they
     take the contact force of the state at ``t_{k-1}`` (two steps of lag) and the track the wheel
     positions at ``t_k``."""
@@ -47,8 +63,13 @@ class Jacobi:
         return (n + 1) * h, self.current, 1
 
 
-class Iterative:
-    """Fixed-point iteration on the end-of-step contact forces with state rollback."""
+class Iterative(Scheme):
+    """Fixed-point iteration on the end-of-step contact forces with state rollback.
+
+    With three pythonfmu FMUs (:meth:`FirstIterates.bind`) :meth:`advance` runs the steps that
+    converge at their first iterate compiled and finishes the others here (:meth:`finish`); the
+    two do the same FMI calls with the same values (``tests/solvers/test_fast_path.py``).
+    """
 
     def __init__(self, system, first_forces, simulation: dict, p0: float):
         for slave in (system.vehicle, system.track):
@@ -59,38 +80,63 @@ class Iterative:
         self.tolerance = simulation["tolerance"] * p0
         self.max_iterations = simulation["max_iterations"]
         self.acceleration = accelerator(simulation["acceleration"])
-        self.accepted = [tuple(first_forces)] * 3  # the last three accepted forces, newest last
+        #: the last three accepted forces (rows, newest last; columns: wheels)
+        self.accepted = np.array([tuple(first_forces)] * 3, dtype=float)
+        self.fast = FirstIterates.bind(system)
+
+    def advance(self, start: int, stop: int, h: float, data, iterations) -> None:
+        """Steps ``start .. stop - 1`` as :meth:`Scheme.advance`; with the fast path, each step
+        that needs a second iterate (returned with its saved states and first iterate) is
+        finished by :meth:`finish`, and the compiled loop resumes after it."""
+        if self.fast is None:
+            return super().advance(start, stop, h, data, iterations)
+        n = start
+        while n < stop:
+            n, pending = self.fast.run(n, stop, h, self.tolerance, self.accepted, data, iterations)
+            if pending is not None:
+                time, forces, iterations[n] = self.finish(n, h, *pending)
+                data[n + 1] = self.system.row(time, forces)
+                n += 1
 
     def step(self, n: int, h: float):
+        """Macro step ``n``: save both states, predict, the first iterate, then :meth:`finish`."""
+        saved = self.system.vehicle.save(), self.system.track.save()
+        forces = self.predict(n)
+        return self.finish(n, h, saved, forces, self.system.step(n * h, h, forces, may_roll_back=True))
+
+    def finish(self, n: int, h: float, saved, forces, result):
+        """Macro step ``n`` from its first iterate (``result = H(forces)``, states ``saved``):
+        restore, accelerate and repeat until ``max |F~ - F| <= tolerance``, then free the saved
+        states and accept; returns the end time, the forces and the iterations."""
         vehicle, track = self.system.vehicle, self.system.track
         t = n * h
-        saved_vehicle, saved_track = vehicle.save(), track.save()
-        forces = self.predict(n)
         self.acceleration.start_step()
-        for k in range(self.max_iterations):
-            if k:
-                vehicle.restore(saved_vehicle)
-                track.restore(saved_track)
+        f1, f2 = result
+        residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))
+        k = 1
+        while not residual <= self.tolerance:
+            forces = self.acceleration.next(forces, (f1, f2))
+            if k == self.max_iterations:
+                raise CouplingError(
+                    f"coupling did not converge at t = {t + h:.6g} s: contact force residual "
+                    f"{residual:.4g} N after {self.max_iterations} iterations (tolerance "
+                    f"{self.tolerance:.4g} N = simulation.tolerance x static wheel load); raise "
+                    f"simulation.max_iterations or reduce simulation.step")
+            vehicle.restore(saved[0])
+            track.restore(saved[1])
             f1, f2 = self.system.step(t, h, forces, may_roll_back=True)
             residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))
-            if residual <= self.tolerance:
-                break
-            forces = self.acceleration.next(forces, (f1, f2))
-        else:
-            raise CouplingError(
-                f"coupling did not converge at t = {t + h:.6g} s: contact force residual "
-                f"{residual:.4g} N after {self.max_iterations} iterations (tolerance "
-                f"{self.tolerance:.4g} N = simulation.tolerance x static wheel load); raise "
-                f"simulation.max_iterations or reduce simulation.step")
-        vehicle.discard(saved_vehicle)
-        track.discard(saved_track)
-        self.accepted = [self.accepted[1], self.accepted[2], (f1, f2)]
-        return t + h, (f1, f2), k + 1
+            k += 1
+        vehicle.discard(saved[0])
+        track.discard(saved[1])
+        self.accepted[:2] = self.accepted[1:]
+        self.accepted[2] = f1, f2
+        return t + h, (f1, f2), k
 
     def predict(self, n: int) -> tuple:
         """Both wheels' forces extrapolated from the last three accepted ones
         (:func:`railjoint.helpers.predict_force`; ``n`` steps accepted so far)."""
-        (a1, a2), (b1, b2), (c1, c2) = self.accepted
+        (a1, a2), (b1, b2), (c1, c2) = self.accepted.tolist()
         return (predict_force(a1, b1, c1, n), predict_force(a2, b2, c2, n))
 
 

@@ -15,6 +15,7 @@ import shutil
 import sys
 from ctypes import byref, c_double, c_int, c_size_t, c_void_p
 
+import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -171,6 +172,14 @@ class Slave:
         (self._do_step, self._get_state, self._set_state, self._free_state, self.get_real,
          self.set_real) = functions
         self._python_library = library
+
+    def fmi_function_addresses(self, names) -> tuple[int, ...] | None:
+        """The addresses of the named FMI functions in the PyDLL handle of a pythonfmu FMU (for
+        compiled callers, :mod:`railjoint.solvers.fast_path`, that hold the GIL as PyDLL does);
+        None for any other FMU."""
+        if self._python_library is None:
+            return None
+        return tuple(ctypes.cast(getattr(self._python_library, name), c_void_p).value for name in names)
 
     def check(self, status: int, function: str) -> None:
         """Raise :class:`SlaveError` for a status worse than fmi2Warning; fatal from fmi2Error on."""
@@ -337,6 +346,12 @@ class Batch:
         self._refs = (fmi2ValueReference * self.size)(*(slave.variables[n].valueReference for n in names))
         self.values = (fmi2Real * self.size)()
         self._size = c_size_t(self.size)  # prebuilt: the calls may have no argtypes (PyDLL)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The value references (uint32) and the values buffer (float64) as numpy arrays sharing
+        the ctypes buffers' memory: what a compiled caller writes there :meth:`get` and
+        :meth:`set` see, and the reverse."""
+        return np.ctypeslib.as_array(self._refs), np.ctypeslib.as_array(self.values)
 
     def get(self):
         """Read the variables into ``self.values`` (a ctypes array) and return it."""
