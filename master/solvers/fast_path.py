@@ -131,8 +131,8 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
     columns = data.shape[1]
     for n in range(start, stop):
         t = n * h
-        for slave in (VEHICLE, TRACK):
-            status = _state_call(functions[slave, GET_STATE], components[slave], state_slots + np.int64(8 * slave))
+        for slave in range(VEHICLE, TRACK + 1):  # a range, not a tuple: compiles in a third of the time
+            status = _state_call(functions[slave, GET_STATE], components[slave], state_slots + 8 * slave)
             if status > FMI2_WARNING:
                 return n, FAILED, slave, GET_STATE, status
         forces[0] = _predict(accepted[0, 0], accepted[1, 0], accepted[2, 0], n)
@@ -156,7 +156,8 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
         status = _reals(functions, components, TRACK, GET_REAL, r_track_out, track_out)
         if status > FMI2_WARNING:
             return n, FAILED, TRACK, GET_REAL, status
-        contact_in[:4] = vehicle_out
+        for i in range(4):  # element loops, not slices: slices cost seconds of compilation
+            contact_in[i] = vehicle_out[i]
         contact_in[4], contact_in[5] = track_out[0], track_out[1]
         status = _reals(functions, components, CONTACT, SET_REAL, r_contact_in, contact_in)
         if status > FMI2_WARNING:
@@ -169,8 +170,8 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
         residual = b if b > a else a  # Python's max(a, b), NaN included
         if not residual <= tolerance:
             return n, ITERATE, 0, 0, 0
-        for slave in (VEHICLE, TRACK):
-            status = _state_call(functions[slave, FREE_STATE], components[slave], state_slots + np.int64(8 * slave))
+        for slave in range(VEHICLE, TRACK + 1):  # a range, not a tuple: compiles in a third of the time
+            status = _state_call(functions[slave, FREE_STATE], components[slave], state_slots + 8 * slave)
             if status > FMI2_WARNING:
                 return n, FAILED, slave, FREE_STATE, status
         accepted[0, 0], accepted[0, 1] = accepted[1, 0], accepted[1, 1]
@@ -180,8 +181,10 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
         row[0] = t + h
         row[1], row[2], row[3], row[4] = vehicle_out[0], vehicle_out[1], f1, f2
         row[5], row[6], row[7], row[8] = vehicle_out[2], vehicle_out[3], track_out[0], track_out[1]
-        row[9:7 + track_out.size] = track_out[2:]
-        row[7 + track_out.size:columns - 2] = np.nan
+        for i in range(2, track_out.size):  # the monitors, then the loads if the track has them
+            row[7 + i] = track_out[i]
+        for i in range(7 + track_out.size, columns - 2):
+            row[i] = np.nan
         row[columns - 2], row[columns - 1] = contact_out[2], contact_out[3]
         iterations[n] = 1
     return stop, DONE, 0, 0, 0
@@ -223,3 +226,14 @@ class FirstIterates:
         forces, result = self.values[0], self.values[-1]
         states = tuple(ctypes.c_void_p(int(address)) for address in self.states)
         return n, (states, (float(forces[0]), float(forces[1])), (float(result[0]), float(result[1])))
+
+
+def warm() -> None:
+    """Compile :func:`first_iterates` (or load it from the kernel cache) for the argument types
+    :class:`FirstIterates` passes, without an FMU (zero steps): for a sweep, before its workers
+    start (cold, about 1.5 s)."""
+    refs = tuple(np.zeros(1, dtype=np.uint32) for _ in BATCHES)
+    values = tuple(np.zeros(1) for _ in BATCHES)
+    first_iterates(np.zeros((3, len(FUNCTIONS)), dtype=np.int64), np.zeros(3, dtype=np.int64), refs, values,
+                   np.zeros(2, dtype=np.int64), np.zeros((3, 2)), np.zeros((1, 1)), np.ones(0, dtype=np.int32),
+                   0, 0, 1.0, 1.0)

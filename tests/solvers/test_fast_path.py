@@ -2,6 +2,8 @@
 time series, the iteration counts and the track's peaks bit-identical; FMI errors raised as the
 Python path raises them; FMUs not built by pythonfmu kept on the Python path."""
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -129,6 +131,25 @@ def test_fmus_not_built_by_pythonfmu_keep_the_python_path(fmus):
         system.track._python_library = None  # as for an FMU without generationTool="PythonFMU ..."
         assert system.track.fmi_function_addresses(fast_path.FUNCTIONS) is None
         assert fast_path.FirstIterates.bind(system) is None
+
+
+def test_warm_compiles_the_signature_a_run_calls(fmus):
+    fast_path.warm()  # what a sweep does before its workers start
+    signatures = list(fast_path.first_iterates.signatures)
+    cosim.run(scenario.load(None, ["simulation.duration=0.002"]), fmus, progress=False)
+    assert fast_path.first_iterates.signatures == signatures and len(signatures) == 1
+
+
+def test_a_sweep_warms_it_before_its_workers_start():
+    code = """if True:
+        from railjoint.batch import sweep
+        from railjoint.solvers import fast_path
+        assert not fast_path.first_iterates.signatures
+        sweep.warm_kernels([sweep.complete({})])
+        assert fast_path.first_iterates.signatures
+    """
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
 
 
 @pytest.mark.parametrize("scheme", ("explicit", "jacobi"))
