@@ -52,6 +52,11 @@ _VOID_P = ir.IntType(8).as_pointer()
 _predict = njit(helpers.predict_force)
 
 
+def _integers(*arguments) -> bool:
+    """Whether all numba types are integers (addresses, sizes, flags): the intrinsics refuse others."""
+    return all(isinstance(argument, types.Integer) for argument in arguments)
+
+
 def _call_address(builder, address, return_type, argument_types, arguments):
     """LLVM: cast the integer ``address`` to a pointer to ``return_type(argument_types)``, call it."""
     function_type = ir.FunctionType(return_type, argument_types)
@@ -62,6 +67,9 @@ def _call_address(builder, address, return_type, argument_types, arguments):
 def _state_call(typingctx, function, component, state):
     """``fmi2Status function(fmi2Component, fmi2FMUstate*)`` at address ``function``:
     fmi2GetFMUstate, fmi2FreeFMUstate (``state``: the address of the ``void*`` slot)."""
+    if not _integers(function, component, state):
+        return None
+
     def codegen(context, builder, signature, args):
         address, c, s = args
         return _call_address(builder, address, _I32, [_VOID_P, _VOID_P],
@@ -73,23 +81,29 @@ def _state_call(typingctx, function, component, state):
 def _reals_call(typingctx, function, component, refs, size, values):
     """``fmi2Status function(fmi2Component, const fmi2ValueReference*, size_t, fmi2Real*)`` at
     address ``function``: fmi2SetReal, fmi2GetReal (``refs``, ``values``: buffer addresses)."""
+    if not _integers(function, component, refs, size, values):
+        return None
+
     def codegen(context, builder, signature, args):
         address, c, r, n, v = args
         i64 = ir.IntType(64)
         return _call_address(builder, address, _I32, [_VOID_P, _I32.as_pointer(), i64, ir.DoubleType().as_pointer()],
                              [builder.inttoptr(c, _VOID_P), builder.inttoptr(r, _I32.as_pointer()),
                               n, builder.inttoptr(v, ir.DoubleType().as_pointer())])
-    return types.int32(function, component, refs, types.int64, values), codegen
+    return types.int32(function, component, refs, types.int64, values), codegen  # size_t: 64 bits
 
 
 @intrinsic
 def _do_step_call(typingctx, function, component, time, step, no_set_prior):
     """``fmi2Status fmi2DoStep(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean)`` at address ``function``."""
+    if not (_integers(function, component, no_set_prior) and time == step == types.float64):
+        return None
+
     def codegen(context, builder, signature, args):
         address, c, t, h, flag = args
         return _call_address(builder, address, _I32, [_VOID_P, ir.DoubleType(), ir.DoubleType(), _I32],
                              [builder.inttoptr(c, _VOID_P), t, h, builder.trunc(flag, _I32)])
-    return types.int32(function, component, types.float64, types.float64, types.int64), codegen
+    return types.int32(function, component, time, step, types.int64), codegen  # truncated: fmi2Boolean
 
 
 @njit(cache=True)
