@@ -9,16 +9,13 @@ import json
 import sys
 from pathlib import Path
 
-from numpy.linalg import LinAlgError
-
-from . import formulas, interrupts, outputs, scenario, steplimits
+from . import interrupts
+from .batch import STUDY_NAMES
 from .errors import ContractError, InputError, OptionError, RunError
-from .batch import studies
-from .results import summary as results
 from .simulation import simulate
-from .solvers import cosim
-from .tools import build, fmucheck, hosts, ssp
-from .verify import suite as verify
+
+# Each command imports what it uses when it runs (the FMU tools, the studies, the verification
+# suite, scipy.optimize, matplotlib are not loaded by `railjoint run`; tests/test_cli_imports.py).
 
 
 #: The message of a LinAlgError or OverflowError that reaches the command: the keys that set the
@@ -58,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     commands.add_parser("fmu-env", help="the environment a non-Python FMI host needs to load the FMUs")
     study = commands.add_parser("study", help="one of the paper's studies: a sweep of runs into a CSV, "
                                               "figures and summary.md (see docs/studies.md)")
-    study.add_argument("name", help="study: " + ", ".join(studies.STUDIES))
+    study.add_argument("name", help="study: " + ", ".join(STUDY_NAMES))
     study.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                        help="override a scenario key, or a study option as study.KEY=VALUE (repeatable)")
     study.add_argument("--out", help="output folder (default results/studies/NAME)")
@@ -98,39 +95,7 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        if args.command == "build-fmus":
-            outputs.check_folder(args.out)
-            for kind, path in build.build_fmus(args.out).items():
-                print(f"{kind}: {path}")
-            return 0
-        if args.command == "formulas":
-            return _formulas(args)
-        if args.command == "check-fmu":
-            text, passed = fmucheck.report(fmucheck.check_fmu(args.kind, args.path))
-            print(text)
-            return 0 if passed else 2
-        if args.command == "export-ssp":
-            s = scenario.load(args.scenario, args.set)
-            target = Path(args.out)
-            if target.is_dir() or not target.parent.is_dir():
-                raise OptionError(f"--out {target}: needs a file path in an existing folder")
-            outputs.check_file(target)
-            print(f"railjoint: wrote {ssp.export_ssp(s, build.ensure_fmus(), args.out)}")
-            return 0
-        if args.command == "study":
-            out = studies.run_study(args.name, overrides=args.set, out_dir=args.out,
-                                    workers=args.workers, scheduler=args.scheduler,
-                                    progress=not args.quiet and sys.stderr.isatty())
-            failed = studies.failed_cases(out)
-            print(f"railjoint study {args.name}: {out / 'summary.md'}"
-                  + (f"; {failed} case(s) failed, see summary.md" if failed else ""))
-            return 1 if failed else 0
-        if args.command == "fmu-env":
-            print(hosts.format_environment(hosts.fmu_environment()), end="")
-            return 0
-        if args.command == "verify":
-            return _verify(args)
-        return _run(args)
+        return COMMANDS[args.command](args)
     except InputError as error:
         print(f"railjoint: error: {error}", file=sys.stderr)
         return 2
@@ -138,7 +103,7 @@ def _main(argv=None) -> int:
         interrupts.raise_if_interrupted()  # a slave that failed because Ctrl-C landed in it
         print(f"railjoint: run failed: {error}", file=sys.stderr)
         return 1
-    except (ArithmeticError, LinAlgError) as error:  # a numerical breakdown, not a Python bug
+    except (ArithmeticError, _linalg_error()) as error:  # a numerical breakdown, not a Python bug
         interrupts.raise_if_interrupted()
         print(f"railjoint: run failed: {NUMERICAL_BREAKDOWN} ({type(error).__name__}: {error})",
               file=sys.stderr)
@@ -150,7 +115,60 @@ def _main(argv=None) -> int:
         return 2
 
 
+def _linalg_error() -> type:
+    """numpy's LinAlgError (numpy imported only once an exception reaches the command)."""
+    from numpy.linalg import LinAlgError
+    return LinAlgError
+
+
+def _build_fmus(args) -> int:
+    from . import outputs
+    from .tools import build
+    outputs.check_folder(args.out)
+    for kind, path in build.build_fmus(args.out).items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _check_fmu(args) -> int:
+    from .tools import fmucheck
+    text, passed = fmucheck.report(fmucheck.check_fmu(args.kind, args.path))
+    print(text)
+    return 0 if passed else 2
+
+
+def _export_ssp(args) -> int:
+    from . import outputs, scenario
+    from .tools import build, ssp
+    s = scenario.load(args.scenario, args.set)
+    target = Path(args.out)
+    if target.is_dir() or not target.parent.is_dir():
+        raise OptionError(f"--out {target}: needs a file path in an existing folder")
+    outputs.check_file(target)
+    print(f"railjoint: wrote {ssp.export_ssp(s, build.ensure_fmus(), args.out)}")
+    return 0
+
+
+def _study(args) -> int:
+    from .batch import studies
+    out = studies.run_study(args.name, overrides=args.set, out_dir=args.out,
+                            workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.quiet and sys.stderr.isatty())
+    failed = studies.failed_cases(out)
+    print(f"railjoint study {args.name}: {out / 'summary.md'}"
+          + (f"; {failed} case(s) failed, see summary.md" if failed else ""))
+    return 1 if failed else 0
+
+
+def _fmu_env(args) -> int:
+    from .tools import hosts
+    print(hosts.format_environment(hosts.fmu_environment()), end="")
+    return 0
+
+
 def _run(args) -> int:
+    from . import outputs, scenario, steplimits
+    from .results import summary as results
     solver = [f'simulation.solver="{args.solver}"'] if args.solver else []
     s = scenario.load(args.scenario, args.set + solver)
     out_dir = Path(args.out or Path("results") / s["name"])
@@ -171,6 +189,9 @@ def _run(args) -> int:
 
 
 def _verify(args) -> int:
+    from . import outputs
+    from .tools import build
+    from .verify import suite as verify
     outputs.check_folder(args.out)
     fmus = _fmus_in(Path(args.fmu_dir)) if args.fmu_dir else build.ensure_fmus()
     findings = verify.collect(fmus, quick=args.quick)
@@ -180,6 +201,7 @@ def _verify(args) -> int:
 
 
 def _formulas(args) -> int:
+    from . import formulas, scenario
     simulated = None
     if args.results:
         summary = _run_summary(Path(args.results) / "summary.json")
@@ -202,6 +224,7 @@ def _formulas(args) -> int:
 
 def _sections(overrides) -> dict:
     """``--set`` items as ``{section: {key: value}}``."""
+    from . import scenario
     out = {}
     for item in overrides:
         for section, values in scenario.parse_override(item).items():
@@ -228,11 +251,19 @@ def _run_summary(path: Path) -> dict:
 
 def _fmus_in(folder: Path) -> dict:
     """The FMUs of ``build.FMUS`` found in ``folder``; the vehicle, track and contact must be."""
+    from .solvers import cosim
+    from .tools import build
     paths = {name: path for name, path in build.fmu_paths(folder).items() if path.exists()}
     missing = [name for name in cosim.KINDS if name not in paths]
     if missing:
         raise ContractError(f"--fmu-dir {folder}: missing the {', '.join(missing)} FMU")
     return paths
+
+
+#: The function of each command (``args.command``).
+COMMANDS = {"build-fmus": _build_fmus, "formulas": _formulas, "check-fmu": _check_fmu,
+            "export-ssp": _export_ssp, "study": _study, "fmu-env": _fmu_env, "verify": _verify,
+            "run": _run}
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ LAYERS = [
     {"scenario", "formulas", "steplimits"},
     {"results.run", "verify.receptance"},
     {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling", "tools.build",
-     "tools.hosts", "solvers.monolithic_loop"},
+     "tools.hosts", "solvers.monolithic_loop", "results.figure"},
     {"solvers.cosim", "solvers.monolithic", "results.summary"},
     {"simulation"},
     {"tools.fmucheck", "tools.ssp", "verify.statics", "verify.limits", "verify.checks", "verify.peak_checks",

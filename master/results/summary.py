@@ -12,6 +12,7 @@ from .. import steplimits
 from ..helpers import staged_folder
 from ..scenario import json_safe
 from .run import COLUMNS, RunResult
+from .figure import plot_contact_force
 from .peaks import wheel_peaks
 
 
@@ -61,65 +62,22 @@ def write(out_dir, result: RunResult, summary: dict) -> Path:
 
 
 def _write_csv(path: Path, result: RunResult) -> None:
+    """``timeseries.csv``: the header of :data:`COLUMNS` names, then one row per communication
+    point, every value as ``"%.10g"`` (the text ``np.savetxt(..., fmt="%.10g", delimiter=",")``
+    writes, byte for byte: tests/results/test_summary.py), formatted a block of rows at a time
+    from Python floats (one ``%`` for the block), about twice as fast as ``np.savetxt``'s row
+    by row formatting of numpy scalars."""
     data = np.column_stack([result.columns[name] for name in COLUMNS])
-    np.savetxt(path, data, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.10g")
+    row = ",".join(["%.10g"] * len(COLUMNS)) + "\n"
+    with open(path, "w", encoding="ascii", newline="") as out:
+        out.write(",".join(COLUMNS) + "\n")
+        for start in range(0, len(data), CSV_BLOCK):
+            block = data[start:start + CSV_BLOCK]
+            out.write((row * len(block)) % tuple(block.ravel().tolist()))
 
 
-#: The zoomed passage panels of ``contact_force.png`` [s after the wheel reaches the joint centre].
-PASSAGE = (-5.0e-3, 30.0e-3)
-
-
-def plot_contact_force(path: Path, result: RunResult, summary: dict) -> None:
-    """Both wheels' contact force against time, the joint passages marked; below, one zoomed
-    panel per wheel that reaches the joint: force against time after the joint centre, P1 and
-    P2 marked (P2 at its low-passed value)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    c = result.columns
-    colours = {1: "tab:blue", 2: "tab:orange"}
-    fig = plt.figure(figsize=(10, 7.5))
-    grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.0))
-    ax = fig.add_subplot(grid[0, :])
-    for j in (1, 2):
-        ax.plot(c["time"], c[f"F{j}"] / 1e3, lw=0.8, color=colours[j], label=f"wheel {j}")
-        t_joint = summary["wheels"][j - 1]["t_joint"]
-        if t_joint is not None:
-            ax.axvline(t_joint, color=colours[j], ls=":", lw=0.8)
-    ax.axhline(summary["static_wheel_load"] / 1e3, color="grey", lw=0.6, ls="--", label="static load")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("contact force [kN]")
-    ax.set_title(f"Contact force, scenario '{summary['scenario']['name']}' (dotted: wheel at joint centre)")
-    ax.legend(loc="upper left")
-    ax.grid(alpha=0.3)
-    for j in (1, 2):
-        _passage_panel(fig.add_subplot(grid[1, j - 1]), c, summary, j, colours[j])
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def _passage_panel(ax, c: dict, summary: dict, j: int, colour: str) -> None:
-    """Wheel ``j``'s force around its joint passage, P1 and P2 marked (or why not)."""
-    w = summary["wheels"][j - 1]
-    ax.set_title(f"wheel {j} at the joint")
-    ax.grid(alpha=0.3)
-    ax.set_xlabel("time after the joint centre [ms]")
-    ax.set_ylabel("contact force [kN]")
-    if w["t_joint"] is None:
-        ax.text(0.5, 0.5, "does not reach the joint", ha="center", va="center", transform=ax.transAxes)
-        return
-    t = (c["time"] - w["t_joint"]) * 1e3
-    inside = (t >= 1e3 * PASSAGE[0]) & (t <= 1e3 * PASSAGE[1])
-    ax.plot(t[inside], c[f"F{j}"][inside] / 1e3, lw=0.9, color=colour, label="force")
-    ax.axhline(summary["static_wheel_load"] / 1e3, color="grey", lw=0.6, ls="--")
-    for key, marker in (("P1", "v"), ("P2", "s")):
-        if w[key] is not None:
-            ax.plot(1e3 * w[f"t_{key}"], w[key] / 1e3, marker, color="k", ms=6,
-                    label=f"{key} = {w[key] / 1e3:.1f} kN")
-    ax.set_xlim(1e3 * PASSAGE[0], 1e3 * PASSAGE[1])
-    ax.legend(fontsize=8, loc="lower right")
+#: Rows of ``timeseries.csv`` formatted at a time (bounds the memory of the Python floats).
+CSV_BLOCK = 4096
 
 
 def report(summary: dict, out_dir) -> str:

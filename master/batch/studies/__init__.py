@@ -28,7 +28,7 @@ from pathlib import Path
 from ... import scenario
 from ...helpers import staged_folder
 from ...parameters import PARAMETERS
-from .. import sweep
+from .. import STUDY_NAMES, sweep
 from . import elements, formulas, joint, parametric, series, track_faults
 from ... import outputs
 from .common import NO_DATA, Study, StudyRun, check_scenario, header, ok_rows, read_csv
@@ -37,9 +37,7 @@ from .common import NO_DATA, Study, StudyRun, check_scenario, header, ok_rows, r
 STUDIES: dict[str, Study] = {s.name: s for s in sorted(
     (s for m in (series, elements, parametric, joint, formulas, track_faults)
      for s in m.STUDIES),
-    key=lambda s: ("response", "elements", "layers-beams", "pad-stiffness", "support-stiffness",
-                   "wheelset-mass", "joint-shape", "formulas", "speed-comparison",
-                   "joint-stiffness", "joint-geometry", "hanging-sleepers").index(s.name))}
+    key=lambda s: STUDY_NAMES.index(s.name))}
 #: Default parent of a study's folder.
 RESULTS = Path("results") / "studies"
 
