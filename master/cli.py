@@ -5,6 +5,7 @@ Exit codes: 0 success, 1 a run that failed (an FMU error, no coupling convergenc
 (Ctrl-C).
 """
 import argparse
+import gc
 import json
 import sys
 from pathlib import Path
@@ -75,8 +76,39 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Whether this process runs one command and then ends (``railjoint ...``, ``python -m
+#: railjoint``: :func:`main` called without ``argv``); set by :func:`main`.
+_WHOLE_PROCESS = False
+
+
+def _settle() -> None:
+    """In a process that ends with this command (:data:`_WHOLE_PROCESS`), move every object
+    alive now into the garbage collector's permanent generation (``gc.freeze``), so that the
+    collections at interpreter exit do not traverse them once more: with numba, scipy and
+    matplotlib loaded a default run leaves 170,000 tracked objects, 0.2 s a full collection,
+    and the exit took 0.45-0.70 s (monolithic) and 0.77-0.96 s (co-simulation) after ``main``
+    returned; frozen, 0.03-0.07 s and 0.13-0.15 s (bench measurements, shared machine).  The
+    ``atexit`` handlers (the FMU clean-up of :mod:`railjoint.solvers.slave`) run as before; only
+    objects the process leaves in reference cycles are not finalized (freed with the process).
+    Not done when :func:`main` is called with ``argv`` (tests, a caller's own process)."""
+    if _WHOLE_PROCESS:
+        gc.freeze()
+
+
 def main(argv=None) -> int:
-    """The command; Ctrl-C gives one line, "railjoint: interrupted", and exit code 130."""
+    """The command; Ctrl-C gives one line, "railjoint: interrupted", and exit code 130.
+
+    Called without ``argv`` (the process's own command line), the process ends after it: see
+    :func:`_settle`."""
+    global _WHOLE_PROCESS
+    _WHOLE_PROCESS = argv is None
+    try:
+        return _main_catching_interrupts(argv)
+    finally:
+        _settle()
+
+
+def _main_catching_interrupts(argv) -> int:
     with interrupts.catching_sigint():
         try:
             code = _main(argv)

@@ -64,3 +64,19 @@ def test_the_command_line_module_is_light():
 def test_study_names_of_the_command_line_are_the_studies():
     from railjoint.batch import STUDY_NAMES, studies
     assert tuple(studies.STUDIES) == STUDY_NAMES
+
+
+def test_the_process_command_freezes_its_objects_at_the_end_and_a_call_does_not():
+    """``main()`` as the process's command (no ``argv``: ``railjoint ...``, ``python -m
+    railjoint``) ends with ``gc.freeze`` (the exit then skips traversing the modules' objects);
+    ``main(argv)`` in a caller's process leaves its garbage collector alone."""
+    start = "import gc, sys; from railjoint import cli; before = gc.get_freeze_count(); "
+    end = "; print(code, before, gc.get_freeze_count())"
+    counts = {}
+    for how, call in (("command", "sys.argv[1:] = ['fmu-env']; code = cli.main()"),
+                      ("call", "code = cli.main(['fmu-env'])")):
+        done = subprocess.run([sys.executable, "-c", start + call + end], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        counts[how] = [int(v) for v in done.stdout.split()[-3:]]
+    assert counts["command"][0] == 0 and counts["command"][2] > counts["command"][1] == 0
+    assert counts["call"] == [0, 0, 0]
