@@ -8,12 +8,13 @@ import argparse
 import gc
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from . import interrupts
 from .batch import STUDY_NAMES
 from .errors import ContractError, InputError, OptionError, RunError
-from .simulation import simulate
+from .simulation import simulate, solver_module
 
 # Each command imports what it uses when it runs (the FMU tools, the studies, the verification
 # suite, scipy.optimize, matplotlib are not loaded by `railjoint run`; tests/test_cli_imports.py).
@@ -198,9 +199,41 @@ def _fmu_env(args) -> int:
     return 0
 
 
+@contextmanager
+def _collector_paused():
+    """The cyclic garbage collector off for the block, then as it was.  For the command's
+    imports and its result writing, which make hundreds of thousands of long-lived objects and
+    little garbage: each full collection in between would traverse all of them (measured:
+    importing the run's modules took 0.96-1.07 s of CPU with the collector off against
+    1.12-1.27 s on, shared machine).  The solver runs with the collector as it was."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _run(args) -> int:
-    from . import outputs, scenario, steplimits
+    with _collector_paused():
+        s, out_dir, fmus = _prepare_run(args)
+    from . import outputs
     from .results import summary as results
+    with outputs.locked(out_dir):
+        result = simulate(s, fmus=fmus, progress=not args.quiet and sys.stderr.isatty())
+        with _collector_paused():
+            results.write(out_dir, result.run, result.summary)
+    print(results.report(result.summary, out_dir))
+    return 0
+
+
+def _prepare_run(args) -> tuple[dict, Path, dict | None]:
+    """``railjoint run``'s scenario, its output folder (checked) and ``--fmu-dir``'s FMUs (or
+    None: the build cache), with the modules of the run imported (its solver, the result
+    writer)."""
+    from . import outputs, scenario, steplimits
+    from .results import summary  # noqa: F401  (imported here, with the other modules)
     solver = [f'simulation.solver="{args.solver}"'] if args.solver else []
     s = scenario.load(args.scenario, args.set + solver)
     out_dir = Path(args.out or Path("results") / s["name"])
@@ -213,11 +246,8 @@ def _run(args) -> int:
         print(f"railjoint: {steplimits.degrees_of_freedom(s)} track DOFs x "
               f"{round(s['simulation']['duration'] / s['simulation']['step'])} steps: expect about "
               f"{estimate / 60:.1f} min", file=sys.stderr)
-    with outputs.locked(out_dir):
-        result = simulate(s, fmus=fmus, progress=not args.quiet and sys.stderr.isatty())
-        results.write(out_dir, result.run, result.summary)
-    print(results.report(result.summary, out_dir))
-    return 0
+    solver_module(s)
+    return s, out_dir, fmus
 
 
 def _verify(args) -> int:

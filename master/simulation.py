@@ -57,13 +57,24 @@ def simulate(scenario: dict, fmus: dict | None = None, progress: bool = False) -
     for an FMU that breaks the contract, a :class:`~railjoint.errors.RunError` for a failed run.
     """
     from .results.summary import summarize
+    solver = solver_module(scenario)
     if scenario["simulation"]["solver"] == "monolithic":
-        from .solvers import monolithic
-        run = monolithic.run(scenario, progress=progress)
+        run = solver.run(scenario, progress=progress)
     else:
-        from .solvers import cosim
         if fmus is None:
             from .tools.build import ensure_fmus
             fmus = ensure_fmus()
-        run = cosim.run(scenario, fmus, progress=progress)
+        run = solver.run(scenario, fmus, progress=progress)
     return Result(run, scenario, summarize(run, scenario))
+
+
+def solver_module(scenario: dict):
+    """The module of the scenario's solver, imported: :mod:`railjoint.solvers.monolithic` or
+    :mod:`railjoint.solvers.cosim` (fmpy; with :mod:`railjoint.tools.build`, which finds the
+    FMUs)."""
+    if scenario["simulation"]["solver"] == "monolithic":
+        from .solvers import monolithic
+        return monolithic
+    from .solvers import cosim
+    from .tools import build  # noqa: F401  (ensure_fmus)
+    return cosim
