@@ -220,12 +220,31 @@ def _run(args) -> int:
         s, out_dir, fmus = _prepare_run(args)
     from . import outputs
     from .results import summary as results
-    with outputs.locked(out_dir):
+    with _painter() as painter, outputs.locked(out_dir):
         result = simulate(s, fmus=fmus, progress=not args.quiet and sys.stderr.isatty())
         with _collector_paused():
-            results.write(out_dir, result.run, result.summary)
+            results.write(out_dir, result.run, result.summary, painter=painter)
     print(results.report(result.summary, out_dir))
     return 0
+
+
+@contextmanager
+def _painter():
+    """A :class:`railjoint.results.figure.Painter` (its child imports matplotlib while the
+    solver runs, then draws the figure while this process writes the CSV) in a process that ends
+    with this command (:data:`_WHOLE_PROCESS`, never forking a caller's process) where ``fork``
+    works; else None (the figure is drawn in this process).  Ended and reaped on leaving."""
+    if not _WHOLE_PROCESS:
+        yield None
+        return
+    from .results.figure import Painter
+    try:
+        painter = Painter()
+    except OSError:  # no fork here (resources): draw in this process
+        yield None
+        return
+    with painter:
+        yield painter
 
 
 def _prepare_run(args) -> tuple[dict, Path, dict | None]:

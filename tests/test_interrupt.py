@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
@@ -70,6 +71,19 @@ def test_sigint_during_a_run_exits_130_with_one_line_and_writes_nothing(tmp_path
     stdout, stderr = proc.communicate(timeout=60)
     assert (proc.returncode, stderr, stdout) == (130, "railjoint: interrupted\n", "")
     assert list(tmp_path.iterdir()) == []  # no result folder, no staging folder
+    assert _processes_naming(str(out)) == []  # the figure's painter (a fork) ended with the run
+
+
+def _processes_naming(text: str) -> list[int]:
+    """The processes whose command line holds ``text``."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if text in cmdline.read_bytes().decode(errors="replace"):
+                found.append(int(cmdline.parent.name))
+        except OSError:  # ended meanwhile
+            pass
+    return found
 
 
 @pytest.fixture

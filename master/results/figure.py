@@ -5,7 +5,16 @@ pyplot, no GUI backend) on a fixed layout (no ``tight_layout`` pass).  The long 
 the top panel are drawn through :func:`envelope`, which keeps, of every pixel column, the
 samples that set what the column shows: the line looks the same and no peak is lost.  The zoomed
 passage panels draw every sample, and the P1/P2 markers sit at the values of ``summary.json``.
+
+:class:`Painter` draws it in a forked child process: forked before the solver starts, the child
+imports matplotlib (0.3 s) while the parent computes, then draws the figure while the parent
+writes the other result files; the same code, so the same bytes, as drawing it in the process.
 """
+import gc
+import os
+import pickle
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -56,15 +65,24 @@ def plot_contact_force(path: Path, result: RunResult, summary: dict) -> None:
     """Both wheels' contact force against time, the joint passages marked; below, one zoomed
     panel per wheel that reaches the joint: force against time after the joint centre, P1 and
     P2 marked (P2 at its low-passed value)."""
+    draw(path, result.columns, summary)
+
+
+#: The columns of a run the figure shows.
+SHOWN = ("time", "F1", "F2")
+
+
+def draw(path: Path, c: dict, summary: dict) -> None:
+    """:func:`plot_contact_force` of the columns ``c`` (at least :data:`SHOWN`)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=SIZE, dpi=DPI)
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.0), **LAYOUT)
-    _time_panel(fig.add_subplot(grid[0, :]), result.columns, summary)
+    _time_panel(fig.add_subplot(grid[0, :]), c, summary)
     for j in (1, 2):
-        _passage_panel(fig.add_subplot(grid[1, j - 1]), result.columns, summary, j)
+        _passage_panel(fig.add_subplot(grid[1, j - 1]), c, summary, j)
     fig.savefig(path, dpi=DPI)
 
 
@@ -108,3 +126,102 @@ def _passage_panel(ax, c: dict, summary: dict, j: int) -> None:
                     label=f"{key} = {w[key] / 1e3:.1f} kN")
     ax.set_xlim(1e3 * PASSAGE[0], 1e3 * PASSAGE[1])
     ax.legend(fontsize=8, loc="lower right")
+
+
+class Painter:
+    """``contact_force.png`` drawn by a child process forked now, which imports matplotlib at
+    once and then waits for its one figure: :meth:`paint` hands it the run (through a pipe, from
+    a thread, so the parent goes on at once), :meth:`finish` waits for the file.  Fork before
+    the solver: the child then holds no FMU, and its import overlaps the computation.
+
+    The child ignores SIGINT (the parent handles Ctrl-C and ends it), never runs the parent's
+    ``atexit`` handlers nor flushes its buffers (it leaves through ``os._exit``), and ends when
+    the pipe closes unused (:meth:`close`, or the parent's death).  :meth:`finish` returns False
+    when the child did not write the figure (it died, or drawing raised: then the caller draws
+    it in its own process and meets the same error itself).  Use as a context manager:
+    leaving it ends and reaps the child whatever happened.
+    """
+
+    def __init__(self):
+        jobs_out, self._jobs = os.pipe()
+        self._answers, answer_in = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the child
+            status = 1
+            try:
+                os.close(self._jobs)
+                os.close(self._answers)
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                gc.disable()  # a short life: imports and one figure
+                _serve(jobs_out, answer_in)
+                status = 0
+            finally:
+                os._exit(status)
+        os.close(jobs_out)
+        os.close(answer_in)
+        self._sender = None
+
+    def paint(self, path: Path, result: RunResult, summary: dict) -> None:
+        """Hand the child the figure of ``result`` to write at ``path``."""
+        job = pickle.dumps((str(path), {k: result.columns[k] for k in SHOWN}, summary))
+        self._sender = threading.Thread(target=self._send, args=(job,), daemon=True)
+        self._sender.start()
+
+    def _send(self, job: bytes) -> None:
+        try:
+            with os.fdopen(self._jobs, "wb", closefd=True) as pipe:
+                self._jobs = None
+                pipe.write(job)
+        except OSError:  # the child is gone: finish() finds no answer
+            pass
+
+    def finish(self) -> bool:
+        """Wait for the child's figure; whether it wrote it."""
+        self._sender.join()
+        answer = b""
+        while chunk := os.read(self._answers, 4096):
+            answer += chunk
+        self._reap(kill=False)
+        return answer == b"ok"
+
+    def close(self) -> None:
+        """End the child (if it still runs) and reap it; close the pipes."""
+        if self._sender is None and self._jobs is not None:
+            os.close(self._jobs)  # no job was sent: the child reads the end of the pipe
+            self._jobs = None
+        self._reap(kill=True)
+
+    def _reap(self, kill: bool) -> None:
+        if self._answers is not None:
+            os.close(self._answers)
+            self._answers = None
+        if self.pid:
+            if kill:
+                os.kill(self.pid, signal.SIGKILL)
+            os.waitpid(self.pid, 0)
+            self.pid = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def _serve(jobs_out: int, answer_in: int) -> None:
+    """The child of a :class:`Painter`: import matplotlib, then draw the one job of the pipe
+    (none if it closes first) and answer ``ok`` or the error."""
+    from matplotlib.backends import backend_agg  # noqa: F401  (the import this child is for)
+    from matplotlib import figure  # noqa: F401
+    with os.fdopen(jobs_out, "rb") as pipe:
+        data = pipe.read()
+    if not data:
+        return
+    path, columns, summary = pickle.loads(data)
+    try:
+        draw(Path(path), columns, summary)
+        answer = b"ok"
+    except Exception as error:  # the parent draws again and reports it
+        answer = f"{type(error).__name__}: {error}".encode()[:1000] or b"failed"
+    os.write(answer_in, answer)

@@ -49,15 +49,23 @@ def track_summary(result: RunResult) -> dict:
     return dict(result.track_peaks)
 
 
-def write(out_dir, result: RunResult, summary: dict) -> Path:
-    """Write the three result files into ``out_dir`` atomically; returns the folder."""
+def write(out_dir, result: RunResult, summary: dict, painter=None) -> Path:
+    """Write the three result files into ``out_dir`` atomically; returns the folder.
+
+    ``painter``: a :class:`railjoint.results.figure.Painter` that draws ``contact_force.png``
+    in its child process while this one writes the CSV and the JSON (drawn here when it
+    cannot); None: drawn here."""
     out_dir = Path(out_dir)
     with staged_folder(out_dir) as staging:
+        figure = staging / "contact_force.png"
+        if painter is not None:
+            painter.paint(figure, result, summary)
         _write_csv(staging / "timeseries.csv", result)
         # JSON has no infinity: a rigid joint component's inf becomes null
         (staging / "summary.json").write_text(json.dumps(json_safe(summary), indent=2,
                                                          allow_nan=True) + "\n")
-        plot_contact_force(staging / "contact_force.png", result, summary)
+        if painter is None or not painter.finish():
+            plot_contact_force(figure, result, summary)
     return out_dir
 
 

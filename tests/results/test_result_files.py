@@ -2,6 +2,9 @@
 envelope that draws ``contact_force.png``'s long traces (every column's extremes kept)."""
 import io
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -127,3 +130,72 @@ def test_png_of_a_run_has_the_passage_panels(tmp_path):
     from PIL import Image
     with Image.open(path) as image:
         assert image.size == (1200, 900)
+
+
+def short_run():
+    t = np.arange(3001) * 2e-5
+    data = np.zeros((len(t), len(COLUMNS)))
+    data[:, 0], data[:, 1], data[:, 2] = t, 26.5 + 27.7778 * t, 24.7 + 27.7778 * t
+    data[:, 3] = 1.1e5 + 1e4 * np.sin(2000 * t)
+    data[:, 4] = 1.1e5 + 1e4 * np.cos(1500 * t)
+    wheel = {"t_joint": 0.0288, "P1": 1.2e5, "t_P1": 0.0290, "P2": 1.15e5, "t_P2": 0.031}
+    info = {"static_wheel_load": 1.1e5, "scenario": {"name": "short"},
+            "wheels": [wheel, {**wheel, "t_joint": None, "P1": None, "P2": None}]}
+    return run_of(data), info
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_the_painters_figure_is_the_bytes_drawn_in_process(tmp_path):
+    run, info = short_run()
+    with figure.Painter() as painter:
+        pid = painter.pid
+        painter.paint(tmp_path / "child.png", run, info)
+        assert painter.finish()
+    assert gone(pid)
+    figure.plot_contact_force(tmp_path / "here.png", run, info)
+    assert (tmp_path / "child.png").read_bytes() == (tmp_path / "here.png").read_bytes()
+
+
+def test_a_painter_that_cannot_write_says_so_and_is_reaped(tmp_path):
+    run, info = short_run()
+    with figure.Painter() as painter:
+        pid = painter.pid
+        painter.paint(tmp_path / "missing" / "x.png", run, info)
+        assert not painter.finish()
+    assert gone(pid)
+    with pytest.raises(FileNotFoundError):  # what the caller meets when it draws it itself
+        figure.plot_contact_force(tmp_path / "missing" / "x.png", run, info)
+
+
+@pytest.mark.parametrize("sent", [False, True])
+def test_a_painter_left_early_ends_its_child(tmp_path, sent):
+    """Leaving the block without finish (an error, Ctrl-C in the solver): the child is ended and
+    reaped, and writes nothing."""
+    run, info = short_run()
+    with pytest.raises(RuntimeError), figure.Painter() as painter:
+        pid = painter.pid
+        if sent:
+            painter.paint(tmp_path / "x.png", run, info)
+        raise RuntimeError("the solver failed")
+    assert gone(pid)
+    assert not (tmp_path / "x.png").exists() or sent  # a sent job may have been drawn before the kill
+
+
+def test_the_command_draws_the_figure_in_its_painter(tmp_path):
+    """``railjoint run`` as a process draws contact_force.png in the forked child: it is there
+    though drawing it in the command's own process would fail."""
+    code = ("import sys; from railjoint import cli; from railjoint.results import summary; "
+            "summary.plot_contact_force = lambda *a: sys.exit('drawn in the parent'); sys.exit(cli.main())")
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-c", code, "run", "--quiet", "--solver", "monolithic", "--out",
+                           str(out), "--set", "vehicle.start_position=26.5", "--set", "simulation.duration=0.01"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["contact_force.png", "summary.json", "timeseries.csv"]
