@@ -134,7 +134,9 @@ class Painter:
     a thread, so the parent goes on at once), :meth:`finish` waits for the file.  Fork before
     the solver: the child then holds no FMU, and its import overlaps the computation.
 
-    The child ignores SIGINT (the parent handles Ctrl-C and ends it), never runs the parent's
+    The child writes nothing to the command's stdout or stderr (they go to ``/dev/null``: its
+    errors reach the parent as its answer, and drawing again in the parent raises them there),
+    ignores SIGINT (the parent handles Ctrl-C and ends it), never runs the parent's
     ``atexit`` handlers nor flushes its buffers (it leaves through ``os._exit``), and ends when
     the pipe closes unused (:meth:`close`, or the parent's death).  :meth:`finish` returns False
     when the child did not write the figure (it died, or drawing raised: then the caller draws
@@ -151,6 +153,7 @@ class Painter:
             try:
                 os.close(self._jobs)
                 os.close(self._answers)
+                _silence()
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
                 gc.disable()  # a short life: imports and one figure
                 _serve(jobs_out, answer_in)
@@ -196,9 +199,12 @@ class Painter:
             os.close(self._answers)
             self._answers = None
         if self.pid:
-            if kill:
-                os.kill(self.pid, signal.SIGKILL)
-            os.waitpid(self.pid, 0)
+            try:
+                if kill:
+                    os.kill(self.pid, signal.SIGKILL)
+                os.waitpid(self.pid, 0)
+            except (ProcessLookupError, ChildProcessError):  # reaped already (SIGCHLD ignored)
+                pass
             self.pid = None
 
     def __enter__(self):
@@ -207,6 +213,14 @@ class Painter:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def _silence() -> None:
+    """Standard output and error of this process to ``/dev/null``."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
 
 
 def _serve(jobs_out: int, answer_in: int) -> None:
