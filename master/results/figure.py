@@ -43,10 +43,13 @@ def envelope(x: np.ndarray, y: np.ndarray, columns: int) -> tuple[np.ndarray, np
     samples of its minimum and maximum, in their order (the M4 aggregation, Jugel et al. 2014,
     "M4: a visualization-oriented time series data aggregation", Proc. VLDB 7(10)).
 
-    Drawn at a column width of at most one pixel the polyline covers the same pixels as the
-    full one, up to antialiasing: each column's vertical extent is its min-max range, and the
-    segments between columns join the same end samples.  Every sample that is a column's
-    extreme is kept with its own ``x``, so the global maximum and minimum are always there.
+    Drawn at a column width of at most one pixel the polyline inks the same pixels as the full
+    one, up to antialiasing: each column's vertical extent is its min-max range, and the
+    segments between columns join the same end samples (tests/results/test_result_files.py:
+    the same rows to a pixel in all but the faint fringe of near-vertical strokes, 2 of 1075
+    columns; where sub-pixel noise zigzags inside a column the full line's antialiasing draws
+    it a little darker).  Every sample that is a column's extreme is kept with its own ``x``, so
+    the global maximum and minimum are always there.
     Returns ``(x, y)`` unchanged when they hold no more than ``4 columns`` samples."""
     if len(x) <= 4 * columns:
         return x, y
