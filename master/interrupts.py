@@ -45,7 +45,9 @@ def raise_if_interrupted() -> None:
 @contextmanager
 def catching_sigint():
     """Record SIGINT (and raise ``KeyboardInterrupt``) while inside; restores the previous
-    handler on leaving.  Only the main thread can install handlers: elsewhere it does nothing."""
+    handler and forgets the interrupt on leaving (so that later library calls in the same
+    process, a sweep's :func:`raise_if_interrupted`, do not see it).  Only the main thread can
+    install handlers: elsewhere it does nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -55,6 +57,7 @@ def catching_sigint():
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        _state.update(interrupted=False, deferring=0, pending=False)
 
 
 @contextmanager

@@ -204,3 +204,6 @@ def test_an_interrupt_is_deferred_over_a_critical_section():
                 time.sleep(0.05)  # the handler runs here: held back
                 done.append(1)
         assert done == [1] and interrupts.interrupted()
+    # forgotten on leaving: a later call in this process (a sweep's raise_if_interrupted) runs
+    assert not interrupts.interrupted()
+    interrupts.raise_if_interrupted()
