@@ -35,11 +35,10 @@ import time as clock
 from contextlib import contextmanager
 
 import numpy as np
-from tqdm import tqdm
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
 from .coupling import SCHEMES
-from ..helpers import PROGRESS_EVERY
+from ..helpers import PROGRESS_EVERY, progress_bar
 from ..errors import ContractError, SlaveError
 from ..results.run import COLUMNS, FORCES, RunResult
 from ..scenario import track_fmu
@@ -169,7 +168,7 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
     data[0] = first
     iterations = np.ones(steps, dtype=np.int32)
     scheme = SCHEMES[sim["coupling"]](system, data[0, FORCES], sim, p0)
-    bar = tqdm(total=steps, unit="step", disable=not progress, mininterval=0.5, leave=False)
+    bar = progress_bar(steps, progress)
     try:
         _loop(system, scheme, data, iterations, h, bar)
     finally:

@@ -31,7 +31,6 @@ holds the Newton iterations per step.
 import time as clock
 
 import numpy as np
-from tqdm import tqdm
 
 from railjoint_contact.hertz import hertz_compression, hertz_force
 from railjoint_track.track import TrackModel, check_track_parameters
@@ -39,7 +38,7 @@ from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameter
 
 from . import monolithic_loop
 from ..errors import ContactSolveError
-from ..helpers import tick
+from ..helpers import progress_bar, tick
 from ..results.run import COLUMNS, FORCES, RunResult
 from .contract import rail_profile
 from ..scenario import track_parameters
@@ -106,7 +105,7 @@ def run(scenario: dict, progress: bool = False) -> RunResult:
     data[0] = (0.0, x1, x2, f1, f2, zw1, zw2, zr1, zr2, *track.monitors(), *track.monitor_loads(),
                irr1, irr2)
     iterations = np.empty(steps, dtype=np.int32)
-    bar = tqdm(total=steps, unit="step", disable=not progress, mininterval=0.5, leave=False)
+    bar = progress_bar(steps, progress)
     integrate = _integrate if not track.contact else _integrate_with_gaps
     try:
         integrate(vehicle, track, data, iterations, h, 1.0 / g, NEWTON_TOLERANCE * p0,
