@@ -5,20 +5,19 @@ Exit codes: 0 success, 1 a run that failed (an FMU error, no coupling convergenc
 (Ctrl-C).
 """
 import argparse
+import gc
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
-from numpy.linalg import LinAlgError
-
-from . import formulas, interrupts, outputs, scenario, steplimits
+from . import interrupts
+from .batch import STUDY_NAMES
 from .errors import ContractError, InputError, OptionError, RunError
-from .batch import studies
-from .results import summary as results
-from .simulation import simulate
-from .solvers import cosim
-from .tools import build, fmucheck, hosts, ssp
-from .verify import suite as verify
+from .simulation import simulate, solver_module
+
+# Each command imports what it uses when it runs (the FMU tools, the studies, the verification
+# suite, scipy.optimize, matplotlib are not loaded by `railjoint run`; tests/test_cli_imports.py).
 
 
 #: The message of a LinAlgError or OverflowError that reaches the command: the keys that set the
@@ -58,7 +57,7 @@ def _parser() -> argparse.ArgumentParser:
     commands.add_parser("fmu-env", help="the environment a non-Python FMI host needs to load the FMUs")
     study = commands.add_parser("study", help="one of the paper's studies: a sweep of runs into a CSV, "
                                               "figures and summary.md (see docs/studies.md)")
-    study.add_argument("name", help="study: " + ", ".join(studies.STUDIES))
+    study.add_argument("name", help="study: " + ", ".join(STUDY_NAMES))
     study.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                        help="override a scenario key, or a study option as study.KEY=VALUE (repeatable)")
     study.add_argument("--out", help="output folder (default results/studies/NAME)")
@@ -78,8 +77,39 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Whether this process runs one command and then ends (``railjoint ...``, ``python -m
+#: railjoint``: :func:`main` called without ``argv``); set by :func:`main`.
+_WHOLE_PROCESS = False
+
+
+def _settle() -> None:
+    """In a process that ends with this command (:data:`_WHOLE_PROCESS`), move every object
+    alive now into the garbage collector's permanent generation (``gc.freeze``), so that the
+    collections at interpreter exit do not traverse them once more: with numba, scipy and
+    matplotlib loaded a default run leaves 170,000 tracked objects, 0.2 s a full collection,
+    and the exit took 0.45-0.70 s (monolithic) and 0.77-0.96 s (co-simulation) after ``main``
+    returned; frozen, 0.03-0.07 s and 0.13-0.15 s (bench measurements, shared machine).  The
+    ``atexit`` handlers (the FMU clean-up of :mod:`railjoint.solvers.slave`) run as before; only
+    objects the process leaves in reference cycles are not finalized (freed with the process).
+    Not done when :func:`main` is called with ``argv`` (tests, a caller's own process)."""
+    if _WHOLE_PROCESS:
+        gc.freeze()
+
+
 def main(argv=None) -> int:
-    """The command; Ctrl-C gives one line, "railjoint: interrupted", and exit code 130."""
+    """The command; Ctrl-C gives one line, "railjoint: interrupted", and exit code 130.
+
+    Called without ``argv`` (the process's own command line), the process ends after it: see
+    :func:`_settle`."""
+    global _WHOLE_PROCESS
+    _WHOLE_PROCESS = argv is None
+    try:
+        return _main_catching_interrupts(argv)
+    finally:
+        _settle()
+
+
+def _main_catching_interrupts(argv) -> int:
     with interrupts.catching_sigint():
         try:
             code = _main(argv)
@@ -98,39 +128,7 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        if args.command == "build-fmus":
-            outputs.check_folder(args.out)
-            for kind, path in build.build_fmus(args.out).items():
-                print(f"{kind}: {path}")
-            return 0
-        if args.command == "formulas":
-            return _formulas(args)
-        if args.command == "check-fmu":
-            text, passed = fmucheck.report(fmucheck.check_fmu(args.kind, args.path))
-            print(text)
-            return 0 if passed else 2
-        if args.command == "export-ssp":
-            s = scenario.load(args.scenario, args.set)
-            target = Path(args.out)
-            if target.is_dir() or not target.parent.is_dir():
-                raise OptionError(f"--out {target}: needs a file path in an existing folder")
-            outputs.check_file(target)
-            print(f"railjoint: wrote {ssp.export_ssp(s, build.ensure_fmus(), args.out)}")
-            return 0
-        if args.command == "study":
-            out = studies.run_study(args.name, overrides=args.set, out_dir=args.out,
-                                    workers=args.workers, scheduler=args.scheduler,
-                                    progress=not args.quiet and sys.stderr.isatty())
-            failed = studies.failed_cases(out)
-            print(f"railjoint study {args.name}: {out / 'summary.md'}"
-                  + (f"; {failed} case(s) failed, see summary.md" if failed else ""))
-            return 1 if failed else 0
-        if args.command == "fmu-env":
-            print(hosts.format_environment(hosts.fmu_environment()), end="")
-            return 0
-        if args.command == "verify":
-            return _verify(args)
-        return _run(args)
+        return COMMANDS[args.command](args)
     except InputError as error:
         print(f"railjoint: error: {error}", file=sys.stderr)
         return 2
@@ -138,7 +136,7 @@ def _main(argv=None) -> int:
         interrupts.raise_if_interrupted()  # a slave that failed because Ctrl-C landed in it
         print(f"railjoint: run failed: {error}", file=sys.stderr)
         return 1
-    except (ArithmeticError, LinAlgError) as error:  # a numerical breakdown, not a Python bug
+    except (ArithmeticError, _linalg_error()) as error:  # a numerical breakdown, not a Python bug
         interrupts.raise_if_interrupted()
         print(f"railjoint: run failed: {NUMERICAL_BREAKDOWN} ({type(error).__name__}: {error})",
               file=sys.stderr)
@@ -150,7 +148,111 @@ def _main(argv=None) -> int:
         return 2
 
 
+def _linalg_error() -> type:
+    """numpy's LinAlgError (numpy imported only once an exception reaches the command)."""
+    from numpy.linalg import LinAlgError
+    return LinAlgError
+
+
+def _build_fmus(args) -> int:
+    from . import outputs
+    from .tools import build
+    outputs.check_folder(args.out)
+    for kind, path in build.build_fmus(args.out).items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _check_fmu(args) -> int:
+    from .tools import fmucheck
+    text, passed = fmucheck.report(fmucheck.check_fmu(args.kind, args.path))
+    print(text)
+    return 0 if passed else 2
+
+
+def _export_ssp(args) -> int:
+    from . import outputs, scenario
+    from .tools import build, ssp
+    s = scenario.load(args.scenario, args.set)
+    target = Path(args.out)
+    if target.is_dir() or not target.parent.is_dir():
+        raise OptionError(f"--out {target}: needs a file path in an existing folder")
+    outputs.check_file(target)
+    print(f"railjoint: wrote {ssp.export_ssp(s, build.ensure_fmus(), args.out)}")
+    return 0
+
+
+def _study(args) -> int:
+    from .batch import studies
+    out = studies.run_study(args.name, overrides=args.set, out_dir=args.out,
+                            workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.quiet and sys.stderr.isatty())
+    failed = studies.failed_cases(out)
+    print(f"railjoint study {args.name}: {out / 'summary.md'}"
+          + (f"; {failed} case(s) failed, see summary.md" if failed else ""))
+    return 1 if failed else 0
+
+
+def _fmu_env(args) -> int:
+    from .tools import hosts
+    print(hosts.format_environment(hosts.fmu_environment()), end="")
+    return 0
+
+
+@contextmanager
+def _collector_paused():
+    """The cyclic garbage collector off for the block, then as it was.  For the command's
+    imports and its result writing, which make hundreds of thousands of long-lived objects and
+    little garbage: each full collection in between would traverse all of them (measured:
+    importing the run's modules took 0.96-1.07 s of CPU with the collector off against
+    1.12-1.27 s on, shared machine).  The solver runs with the collector as it was."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _run(args) -> int:
+    with _collector_paused():
+        s, out_dir, fmus = _prepare_run(args)
+    from . import outputs
+    from .results import summary as results
+    with _painter() as painter, outputs.locked(out_dir):
+        result = simulate(s, fmus=fmus, progress=not args.quiet and sys.stderr.isatty())
+        with _collector_paused():
+            results.write(out_dir, result.run, result.summary, painter=painter)
+    print(results.report(result.summary, out_dir))
+    return 0
+
+
+@contextmanager
+def _painter():
+    """A :class:`railjoint.results.figure.Painter` (its child imports matplotlib while the
+    solver runs, then draws the figure while this process writes the CSV) in a process that ends
+    with this command (:data:`_WHOLE_PROCESS`, never forking a caller's process) where ``fork``
+    works; else None (the figure is drawn in this process).  Ended and reaped on leaving."""
+    if not _WHOLE_PROCESS:
+        yield None
+        return
+    from .results.figure import Painter
+    try:
+        painter = Painter()
+    except OSError:  # no fork here (resources): draw in this process
+        yield None
+        return
+    with painter:
+        yield painter
+
+
+def _prepare_run(args) -> tuple[dict, Path, dict | None]:
+    """``railjoint run``'s scenario, its output folder (checked) and ``--fmu-dir``'s FMUs (or
+    None: the build cache), with the modules of the run imported (its solver, the result
+    writer)."""
+    from . import outputs, scenario, steplimits
+    from .results import summary  # noqa: F401  (imported here, with the other modules)
     solver = [f'simulation.solver="{args.solver}"'] if args.solver else []
     s = scenario.load(args.scenario, args.set + solver)
     out_dir = Path(args.out or Path("results") / s["name"])
@@ -163,14 +265,14 @@ def _run(args) -> int:
         print(f"railjoint: {steplimits.degrees_of_freedom(s)} track DOFs x "
               f"{round(s['simulation']['duration'] / s['simulation']['step'])} steps: expect about "
               f"{estimate / 60:.1f} min", file=sys.stderr)
-    with outputs.locked(out_dir):
-        result = simulate(s, fmus=fmus, progress=not args.quiet and sys.stderr.isatty())
-        results.write(out_dir, result.run, result.summary)
-    print(results.report(result.summary, out_dir))
-    return 0
+    solver_module(s)
+    return s, out_dir, fmus
 
 
 def _verify(args) -> int:
+    from . import outputs
+    from .tools import build
+    from .verify import suite as verify
     outputs.check_folder(args.out)
     fmus = _fmus_in(Path(args.fmu_dir)) if args.fmu_dir else build.ensure_fmus()
     findings = verify.collect(fmus, quick=args.quick)
@@ -180,6 +282,7 @@ def _verify(args) -> int:
 
 
 def _formulas(args) -> int:
+    from . import formulas, scenario
     simulated = None
     if args.results:
         summary = _run_summary(Path(args.results) / "summary.json")
@@ -202,6 +305,7 @@ def _formulas(args) -> int:
 
 def _sections(overrides) -> dict:
     """``--set`` items as ``{section: {key: value}}``."""
+    from . import scenario
     out = {}
     for item in overrides:
         for section, values in scenario.parse_override(item).items():
@@ -228,11 +332,19 @@ def _run_summary(path: Path) -> dict:
 
 def _fmus_in(folder: Path) -> dict:
     """The FMUs of ``build.FMUS`` found in ``folder``; the vehicle, track and contact must be."""
+    from .solvers import cosim
+    from .tools import build
     paths = {name: path for name, path in build.fmu_paths(folder).items() if path.exists()}
     missing = [name for name in cosim.KINDS if name not in paths]
     if missing:
         raise ContractError(f"--fmu-dir {folder}: missing the {', '.join(missing)} FMU")
     return paths
+
+
+#: The function of each command (``args.command``).
+COMMANDS = {"build-fmus": _build_fmus, "formulas": _formulas, "check-fmu": _check_fmu,
+            "export-ssp": _export_ssp, "study": _study, "fmu-env": _fmu_env, "verify": _verify,
+            "run": _run}
 
 
 if __name__ == "__main__":
