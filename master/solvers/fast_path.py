@@ -14,20 +14,21 @@ The FMI functions are called through their addresses (``int64``, from the ``ctyp
 handle of :meth:`railjoint.solvers.slave.Slave.fmi_function_addresses`) by small numba
 intrinsics that cast the address to the function's C pointer type and call it (LLVM ``inttoptr``
 + ``call``): no ctypes or first-class function objects in the compiled signature, so the loop
-also compiles ahead of time.  The loop holds the GIL (numba's default), as the PyDLL path does:
-right for pythonfmu FMUs, which run Python; a native FMU may call back from another thread, so
-it never comes here.  The values go through the master's own ctypes buffers of the contract
-batches (:meth:`railjoint.solvers.slave.Batch.arrays`, numpy views sharing their memory), so
-after a return the Python side reads the same last values it would have read itself.
+also compiles ahead of time (:data:`AOT`, :mod:`railjoint_track.aot`: :func:`compiled` is the
+module's function when it is built, so a co-simulated run imports no numba; ``njit`` and
+``intrinsic`` are railjoint_track.aot's, deferred until numba is needed). The loop holds the GIL
+(numba's default), as the PyDLL path does: right for pythonfmu FMUs, which run Python; a native
+FMU may call back from another thread, so it never comes here. The values go through the
+master's own ctypes buffers of the contract batches
+(:meth:`railjoint.solvers.slave.Batch.arrays`, numpy views sharing their memory), so after a
+return the Python side reads the same last values it would have read itself.
 """
 import ctypes
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
-from numba.extending import intrinsic
-
-from railjoint_track import kernel_cache
+from railjoint_track import aot, kernel_cache
+from railjoint_track.aot import intrinsic, njit
 
 from .. import helpers
 
@@ -54,6 +55,7 @@ _predict = njit(helpers.predict_force)
 
 def _integers(*arguments) -> bool:
     """Whether all numba types are integers (addresses, sizes, flags): the intrinsics refuse others."""
+    from numba import types  # typing runs only while numba compiles (railjoint_track.aot)
     return all(isinstance(argument, types.Integer) for argument in arguments)
 
 
@@ -67,6 +69,7 @@ def _call_address(builder, address, return_type, argument_types, arguments):
 def _state_call(typingctx, function, component, state):
     """``fmi2Status function(fmi2Component, fmi2FMUstate*)`` at address ``function``:
     fmi2GetFMUstate, fmi2FreeFMUstate (``state``: the address of the ``void*`` slot)."""
+    from numba import types
     if not _integers(function, component, state):
         return None
 
@@ -81,6 +84,7 @@ def _state_call(typingctx, function, component, state):
 def _reals_call(typingctx, function, component, refs, size, values):
     """``fmi2Status function(fmi2Component, const fmi2ValueReference*, size_t, fmi2Real*)`` at
     address ``function``: fmi2SetReal, fmi2GetReal (``refs``, ``values``: buffer addresses)."""
+    from numba import types
     if not _integers(function, component, refs, size, values):
         return None
 
@@ -96,6 +100,7 @@ def _reals_call(typingctx, function, component, refs, size, values):
 @intrinsic
 def _do_step_call(typingctx, function, component, time, step, no_set_prior):
     """``fmi2Status fmi2DoStep(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean)`` at address ``function``."""
+    from numba import types
     if not (_integers(function, component, no_set_prior) and time == step == types.float64):
         return None
 
@@ -229,7 +234,7 @@ class FirstIterates:
         ``n`` the first step not done and ``pending`` None when all are, else the step's saved
         states (vehicle, track), its forces ``F`` and the contact's answer ``F~`` at its first
         iterate.  A failed FMI call raises the slave's :class:`~railjoint.solvers.slave.SlaveError`."""
-        n, how, slave, function, status = first_iterates(
+        n, how, slave, function, status = compiled()(
             self.functions, self.components, self.refs, self.values, self.states, accepted, data,
             iterations, start, stop, h, tolerance)
         if how == FAILED:
@@ -248,6 +253,26 @@ def warm() -> None:
     start (cold, about 1.5 s)."""
     refs = tuple(np.zeros(1, dtype=np.uint32) for _ in BATCHES)
     values = tuple(np.zeros(1) for _ in BATCHES)
-    first_iterates(np.zeros((3, len(FUNCTIONS)), dtype=np.int64), np.zeros(3, dtype=np.int64), refs, values,
+    compiled()(np.zeros((3, len(FUNCTIONS)), dtype=np.int64), np.zeros(3, dtype=np.int64), refs, values,
                    np.zeros(2, dtype=np.int64), np.zeros((3, 2)), np.zeros((1, 1)), np.ones(0, dtype=np.int32),
                    0, 0, 1.0, 1.0)
+
+
+# The loop's argument types for the ahead-of-time build (railjoint_track.aot's type language): what
+# FirstIterates.run passes.  A call that does not match runs on the JIT (with a warning).
+_BUFFERS = ("u4[::1]",) * len(BATCHES), ("f8[::1]",) * len(BATCHES)   # refs, values
+SIGNATURE = (("i8[:, ::1]", "i8[::1]", *_BUFFERS, "i8[::1]", "f8[:, ::1]", "f8[:, ::1]", "i4[::1]",
+              "i8", "i8", "f8", "f8"), ("i8", "i8", "i8", "i8", "i8"))
+#: :func:`first_iterates` compiled ahead of time (one variant: 0).
+AOT = aot.KernelSet("fastpath", __name__, [__file__, *KERNEL_SOURCES], (0,), {"first_iterates": SIGNATURE},
+                    lambda variant: {"first_iterates": first_iterates}, unremembered=("first_iterates",))
+_COMPILED = {}
+
+
+def compiled():
+    """:func:`first_iterates` from the ahead-of-time module when it is built (or can be built
+    now), else numba's JIT (``.ahead_of_time`` says which)."""
+    if "first_iterates" not in _COMPILED:
+        entries = AOT.entries(0, lambda name: first_iterates)
+        _COMPILED["first_iterates"] = entries["first_iterates"] if entries else first_iterates
+    return _COMPILED["first_iterates"]

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import monolithic, monolithic_loop
+from railjoint.solvers import cosim, fast_path, monolithic, monolithic_loop
 from railjoint.tools import build
 from railjoint_contact.geometry import RailProfile
 from railjoint_track import aot, kernels
@@ -110,6 +110,16 @@ def test_monolithic_loop_gets_the_declared_types(monkeypatch):
         assert typed(args) == declared(monolithic_loop.LOOP_SIGNATURE)
     newton_args = (1e-4, 1e-4, 1e-9, 0.0, 0.0, 1e-9, 1e5, 1e5, 1e7, 1e-4, 50, 40)
     assert typed(newton_args) == declared(monolithic_loop.NEWTON_SIGNATURE)
+
+
+@pytest.mark.needs_fmus
+def test_fast_path_gets_the_declared_types(fmus, monkeypatch):
+    calls = {}
+    monkeypatch.setattr(fast_path, "compiled", lambda: Spy(fast_path.first_iterates, calls, "first_iterates"))
+    cosim.run(scenario.load(None, ["simulation.duration=0.002"]), fmus)
+    assert calls["first_iterates"]
+    for args in calls["first_iterates"]:
+        assert typed(args) == declared(fast_path.SIGNATURE)
 
 
 ARRAYS = {
@@ -219,6 +229,20 @@ def test_monolithic_loop_equals_the_jit_bit_for_bit(built, monkeypatch):
     ahead = monolithic.run(s)
     monkeypatch.setattr(monolithic_loop, "compiled", monolithic_loop.jit_compiled)
     jit = monolithic.run(s)
+    for name, values in ahead.columns.items():
+        assert (values == jit.columns[name]).all(), name
+    assert (ahead.iterations == jit.iterations).all()
+
+
+@pytest.mark.needs_fmus
+def test_cosimulation_equals_the_jit_bit_for_bit(built, fmus, monkeypatch):
+    """The default co-simulation through the modules (the compiled first iterates here, the
+    track's step in the track FMU) and through the JIT (here)."""
+    s = scenario.load(None, [])
+    assert fast_path.compiled().ahead_of_time
+    ahead = cosim.run(s, fmus)
+    monkeypatch.setattr(fast_path, "compiled", lambda: fast_path.first_iterates)
+    jit = cosim.run(s, fmus)
     for name, values in ahead.columns.items():
         assert (values == jit.columns[name]).all(), name
     assert (ahead.iterations == jit.iterations).all()
@@ -352,12 +376,14 @@ def test_default_runs_do_not_import_numba(built, fmus):
         mono = monolithic.run(s)
         fmus = {{k: Path(v) for k, v in {json.dumps({k: str(v) for k, v in fmus.items()})}.items()}}
         co = cosim.run(s, fmus)
+        from railjoint.solvers import fast_path
         print(json.dumps({{"numba": "numba" in sys.modules,
+                          "fast_path": fast_path.compiled().ahead_of_time,
                           "loop": monolithic_loop.compiled(4).ahead_of_time,
                           "track": kernels.compiled(4).ahead_of_time,
                           "forces": [float(mono.columns["F1"].max()), float(co.columns["F1"].max())]}}))
     """)
-    assert result["loop"] and result["track"] and not result["numba"]
+    assert result["loop"] and result["track"] and result["fast_path"] and not result["numba"]
     assert abs(result["forces"][0] - result["forces"][1]) < 1e-6 * result["forces"][0]
 
 

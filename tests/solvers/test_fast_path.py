@@ -2,6 +2,7 @@
 time series, the iteration counts and the track's peaks bit-identical; FMI errors raised as the
 Python path raises them; FMUs not built by pythonfmu kept on the Python path."""
 import math
+import os
 import subprocess
 import sys
 
@@ -133,7 +134,8 @@ def test_fmus_not_built_by_pythonfmu_keep_the_python_path(fmus):
         assert fast_path.FirstIterates.bind(system) is None
 
 
-def test_warm_compiles_the_signature_a_run_calls(fmus):
+def test_warm_compiles_the_signature_a_run_calls(fmus, monkeypatch):
+    monkeypatch.setattr(fast_path, "compiled", lambda: fast_path.first_iterates)  # the JIT's (not AOT)
     fast_path.warm()  # what a sweep does before its workers start
     signatures = list(fast_path.first_iterates.signatures)
     cosim.run(scenario.load(None, ["simulation.duration=0.002"]), fmus, progress=False)
@@ -148,7 +150,8 @@ def test_a_sweep_warms_it_before_its_workers_start():
         sweep.warm_kernels([sweep.complete({})])
         assert fast_path.first_iterates.signatures
     """
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                          env=dict(os.environ, RAILJOINT_AOT="0"))  # the JIT's (AOT: tests/physics/test_aot.py)
     assert done.returncode == 0, done.stderr
 
 

@@ -90,7 +90,8 @@ class Kernel:
             import numba
             if self.kind == "intrinsic":
                 from numba.extending import intrinsic as numba_intrinsic
-                self._dispatcher = numba_intrinsic(**self.options)(self.py_func)
+                self._dispatcher = (numba_intrinsic(**self.options)(self.py_func) if self.options
+                                    else numba_intrinsic(self.py_func))
                 return self._dispatcher
             options = dict(self.options)
             if os.environ.get(BUILDING):
