@@ -274,5 +274,7 @@ def compiled():
     now), else numba's JIT (``.ahead_of_time`` says which)."""
     if "first_iterates" not in _COMPILED:
         entries = AOT.entries(0, lambda name: first_iterates)
+        if not entries:
+            aot.materialize()  # first_iterates the dispatcher, not the deferred kernel
         _COMPILED["first_iterates"] = entries["first_iterates"] if entries else first_iterates
     return _COMPILED["first_iterates"]

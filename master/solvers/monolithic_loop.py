@@ -266,6 +266,8 @@ def contact_newton():
     """:func:`newton` from the ahead-of-time module when it is built, else the JIT's."""
     if "newton" not in _COMPILED:
         entries = AOT.entries(kernels.BUILT_BANDS[0], lambda name: newton)
+        if not entries:
+            aot.materialize()  # newton the dispatcher, not the deferred kernel
         _COMPILED["newton"] = entries["newton"] if entries else newton
     return _COMPILED["newton"]
 
