@@ -122,6 +122,9 @@ PARAMETERS: dict[str, dict[str, Parameter]] = {
     "irregularity": _from_fields(IrregularityParameters),
     "simulation": {
         "step": Parameter(2.0e-5, "s", 0.0, 1e-2, "Macro (communication) step h", True),
+        "approach_step": Parameter(0.0, "s", 0.0, 1e-2, "Coarse macro step until 10 ms before the "
+                                   "leading wheel reaches the dip (0: off; a whole multiple >= 2 "
+                                   "of step)", allowed="0, or a whole multiple >= 2 of step, <= 0.01 s"),
         "duration": Parameter(0.7, "s", 0.0, 100.0, 'Simulated time; "auto": until the last '
                               "wheel's P2 window has passed", True, auto=True),
         "coupling": Parameter("iterative", choices=("iterative", "explicit", "jacobi"),

@@ -17,7 +17,7 @@ from railjoint_contact.geometry import GRID_SPACING, ProfileError, read_profile
 from railjoint_contact.irregularity import harmonics
 from railjoint_track.track import TrackParameters, check_track_parameters, sleeper_overrides
 
-from . import steplimits
+from . import schedule, steplimits
 from .errors import ScenarioError
 from .parameters import APPROACH, PARAMETERS
 from .parameters import DEFAULTS as PARAMETERS_DEFAULTS
@@ -232,6 +232,7 @@ def validate(s: dict) -> None:
                             f"got {sim['step']!r}")
     _validate_track_choice(s)
     _validate_geometry(s)
+    schedule.check(s)
     if sim["check_step"]:
         found = steplimits.problems(s)
         if found:

@@ -142,6 +142,12 @@ def problems(s: dict) -> list[tuple[str, str]]:
             f'"{sim["coupling"]}" coupling ({LAG_STEPS[sim["coupling"]]} step(s) of force lag on '
             f"the contact period {1e3 * contact_period(s):.3g} ms): simulation.step <= "
             f'{lagged:.3g} s, or simulation.coupling = "iterative"')))
+    approach = sim["approach_step"]
+    if lagged is not None and approach > lagged:
+        found.append(("simulation.approach_step", (
+            f"simulation.approach_step = {approach:g} s is beyond the stability limit of the "
+            f'"{sim["coupling"]}" coupling: simulation.approach_step <= {lagged:.3g} s, or 0, or '
+            f'simulation.coupling = "iterative"')))
     if lagged is not None:
         gain = feedback_gain(s)
         if gain is not None and gain >= 1.0:
@@ -186,6 +192,7 @@ def degrees_of_freedom(s: dict) -> int:
 
 def estimated_run_time(s: dict) -> float:
     """The expected wall time [s] of the run from the measured cost per DOF-step."""
+    from .schedule import macro_steps
     solver = s["simulation"]["solver"]
-    steps = s["simulation"]["duration"] / s["simulation"]["step"]
+    steps = macro_steps(s)
     return steps * (COST_PER_STEP[solver] + COST_PER_DOF_STEP[solver] * degrees_of_freedom(s))

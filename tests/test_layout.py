@@ -11,7 +11,7 @@ PACKAGE = Path(railjoint.__file__).resolve().parent
 LAYERS = [
     {"errors", "interrupts", "helpers", "solvers", "results", "tools", "verify", "batch", "batch.studies",
      "outputs"},
-    {"parameters", "results.peaks"},
+    {"parameters", "results.peaks", "schedule"},
     {"scenario", "formulas", "steplimits"},
     {"results.run", "verify.receptance"},
     {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling", "solvers.fast_path",

@@ -81,14 +81,39 @@ def low_pass(force, step, cutoff=P2_CUTOFF):
     return np.convolve(force, kernel, mode="same") / weight
 
 
+def sample_steps(time) -> np.ndarray:
+    """The time each sample stands for [s]: the step to the next sample (the last: the step
+    before it); with ``simulation.approach_step`` the approach's samples stand for its step."""
+    time = np.asarray(time, dtype=float)
+    if len(time) < 2:
+        return np.zeros(len(time))
+    steps = np.diff(time)
+    return np.append(steps, steps[-1])
+
+
+def fine_step(time) -> float:
+    """The step [s] of the run's last samples (the fine step: an approach step comes first)."""
+    return float(time[-1] - time[-2])
+
+
+def _uniform(time, lo: int, hi: int) -> bool:
+    """Whether samples ``lo..hi`` are evenly spaced (to round-off of ``N h``)."""
+    steps = np.diff(time[lo:hi + 1])
+    return bool(np.all(np.abs(steps - steps[-1]) <= 1e-6 * steps[-1]))
+
+
 def contact_loss(time, force) -> dict:
     """``first_time`` [s] of the first sample with zero contact force (None: never) and
-    ``time_in_air`` [s]: the step times the number of such samples."""
+    ``time_in_air`` [s]: the steps the samples with zero force stand for (:func:`sample_steps`;
+    on an even grid, the step times their number)."""
     air = np.asarray(force) <= 0.0
     if not air.any():
         return {"first_time": None, "time_in_air": 0.0}
-    step = float(time[1] - time[0]) if len(time) > 1 else 0.0
-    return {"first_time": float(time[int(np.argmax(air))]), "time_in_air": float(air.sum() * step)}
+    if len(time) > 2 and not _uniform(np.asarray(time, dtype=float), 0, len(time) - 1):
+        in_air = float(sample_steps(time)[air].sum())
+    else:
+        in_air = float(air.sum() * (float(time[1] - time[0]) if len(time) > 1 else 0.0))
+    return {"first_time": float(time[int(np.argmax(air))]), "time_in_air": in_air}
 
 
 def first_impact_peak(time, force, t_c: float, static_load: float):
@@ -135,13 +160,16 @@ def low_passed_peak(time, force, t_c: float, cutoff: float = P2_CUTOFF):
     """``(P2, t_P2, note)``: the largest local maximum of the Gaussian low-passed force inside
     the P2 window (time in s after ``t_c``); P2 None with the reason.  The run must cover the
     window plus the kernel's half-width, so every filtered value used is a full-kernel average."""
-    step = float(time[1] - time[0])
+    step = fine_step(time)
     kernel = gaussian_kernel(step, cutoff)
     half = len(kernel) // 2
     inside = np.nonzero((time >= t_c + P2_WINDOW[0]) & (time <= t_c + P2_WINDOW[1]))[0]
     lo, hi = inside[0] - 1, inside[-1] + 1          # one neighbour on each side
     if lo - half < 0 or hi + half >= len(force):
         return None, None, "the run does not cover the P2 window and the filter's half-width"
+    if not _uniform(time, lo - half, hi + half):
+        return None, None, ("the P2 window and the filter's half-width are not all on the fine "
+                            "step (simulation.approach_step ends too late)")
     filtered = np.convolve(force[lo - half:hi + half + 1], kernel, mode="valid")  # samples lo..hi
     interior = np.arange(1, len(filtered) - 1)
     is_max = (filtered[interior] > filtered[interior - 1]) & (filtered[interior] >= filtered[interior + 1])
@@ -194,6 +222,6 @@ def p2_bound(time, force, t_joint: float, cutoff: float = P2_CUTOFF) -> float:
     """The largest raw force [N] over the P2 window widened by the kernel's half-width (and one
     sample): P2 never exceeds it (docs/peaks.md)."""
     time, force = np.asarray(time), np.asarray(force)
-    reach = kernel_half_width(cutoff) + 2.0 * float(time[1] - time[0])
+    reach = kernel_half_width(cutoff) + 2.0 * fine_step(time)
     inside = (time >= t_joint + P2_WINDOW[0] - reach) & (time <= t_joint + P2_WINDOW[1] + reach)
     return float(force[inside].max())
