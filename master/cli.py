@@ -251,7 +251,7 @@ def _prepare_run(args) -> tuple[dict, Path, dict | None]:
     """``railjoint run``'s scenario, its output folder (checked) and ``--fmu-dir``'s FMUs (or
     None: the build cache), with the modules of the run imported (its solver, the result
     writer)."""
-    from . import outputs, scenario, steplimits
+    from . import outputs, scenario, schedule, steplimits
     from .results import summary  # noqa: F401  (imported here, with the other modules)
     solver = [f'simulation.solver="{args.solver}"'] if args.solver else []
     s = scenario.load(args.scenario, args.set + solver)
@@ -263,7 +263,7 @@ def _prepare_run(args) -> tuple[dict, Path, dict | None]:
     estimate = steplimits.estimated_run_time(s)
     if estimate > steplimits.ESTIMATE_SHOWN_ABOVE:
         print(f"railjoint: {steplimits.degrees_of_freedom(s)} track DOFs x "
-              f"{round(s['simulation']['duration'] / s['simulation']['step'])} steps: expect about "
+              f"{schedule.macro_steps(s)} steps: expect about "
               f"{estimate / 60:.1f} min", file=sys.stderr)
     solver_module(s)
     return s, out_dir, fmus

@@ -78,3 +78,10 @@ def test_time_in_air_counts_each_sample_for_its_own_step():
     force[300:350] = 0.0    # 50 fine samples: 1 ms
     assert contact_loss(time, force) == {"first_time": pytest.approx(1e-3),
                                          "time_in_air": pytest.approx(2e-3, rel=1e-9)}
+
+
+def test_export_ssp_refuses_an_approach_step(tmp_path):
+    from railjoint.tools import ssp
+    with pytest.raises(ScenarioError, match="approach_step must be 0 for export-ssp"):
+        ssp.export_ssp(_scenario("simulation.approach_step=1e-4"), {}, tmp_path / "x.ssp")
+    assert not list(tmp_path.iterdir())

@@ -38,6 +38,7 @@ import numpy as np
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
 from .coupling import SCHEMES
+from .. import schedule
 from ..helpers import PROGRESS_EVERY, progress_bar
 from ..errors import ContractError, SlaveError
 from ..results.run import COLUMNS, FORCES, RunResult
@@ -161,28 +162,35 @@ def run(scenario: dict, fmus: dict, progress: bool = True) -> RunResult:
 def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
     sim = scenario["simulation"]
     h = sim["step"]
-    steps = int(round(sim["duration"] / h))
+    phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
+    steps = schedule.macro_steps(scenario)
     started = clock.perf_counter()
-    p0, first = system.initialize(scenario, 0.0, steps * h)
+    p0, first = system.initialize(scenario, 0.0, phases[-1][1] * h)
     data = np.empty((steps + 1, len(COLUMNS)))
     data[0] = first
     iterations = np.ones(steps, dtype=np.int32)
     scheme = SCHEMES[sim["coupling"]](system, data[0, FORCES], sim, p0)
     bar = progress_bar(steps, progress)
     try:
-        _loop(system, scheme, data, iterations, h, bar)
+        _loop(scheme, data, iterations, phases, h, bar)
     finally:
         bar.close()
     columns = {name: data[:, i] for i, name in enumerate(COLUMNS)}
     return RunResult(columns, iterations, p0, clock.perf_counter() - started, system.peaks())
 
 
-def _loop(system: CoupledFmus, scheme, data, iterations, h: float, bar) -> None:
-    """The time loop in chunks of :data:`~railjoint.helpers.PROGRESS_EVERY` macro steps of the
-    coupling ``scheme`` (:meth:`~railjoint.solvers.coupling.Scheme.advance`: one output row per
-    step); the bar moves, and a compiled stretch returns to Python (Ctrl-C), after each chunk."""
-    steps = len(iterations)
-    for start in range(0, steps, PROGRESS_EVERY):
-        stop = min(start + PROGRESS_EVERY, steps)
-        scheme.advance(start, stop, h, data, iterations)
-        bar.update(stop - start)
+def _loop(scheme, data, iterations, phases, h: float, bar) -> None:
+    """The time loop over the ``phases`` of :func:`railjoint.schedule.boundaries` (``(first,
+    last, stride)``: macro steps of ``stride h`` from ``first h`` to ``last h``), in chunks of
+    :data:`~railjoint.helpers.PROGRESS_EVERY` macro steps of the coupling ``scheme``
+    (:meth:`~railjoint.solvers.coupling.Scheme.advance`: one output row per step); the bar moves,
+    and a compiled stretch returns to Python (Ctrl-C), after each chunk."""
+    done = 0
+    for first, last, stride in phases:
+        end = done + (last - first) // stride
+        shift = first // stride - done  # macro step n starts at (n + shift) stride h = N h
+        for start in range(done, end, PROGRESS_EVERY):
+            stop = min(start + PROGRESS_EVERY, end)
+            scheme.advance(start, stop, stride * h, data, iterations, shift)
+            bar.update(stop - start)
+        done = end

@@ -1,10 +1,13 @@
-"""The co-simulation's coupling schemes, one object each with ``step(n, h)`` and ``advance``.
+"""The co-simulation's coupling schemes, one object each with ``step(n, t, h)`` and ``advance``.
 
 Each scheme advances the :class:`~railjoint.solvers.cosim.CoupledFmus` over macro step ``n``
-(``[n h, (n + 1) h]``) and returns the end time, the contact forces there and the number of
-coupling iterations it took; ``advance(start, stop, h, data, iterations)`` runs steps
-``start .. stop - 1`` and records one row per step (:meth:`Scheme.advance`; the iterative scheme
-runs the steps that converge at their first iterate compiled, :mod:`railjoint.solvers.fast_path`).
+(``[t, t + h]``; ``n`` steps taken before it) and returns the end time, the contact forces there
+and the number of coupling iterations it took; ``advance(start, stop, h, data, iterations,
+shift)`` runs steps ``start .. stop - 1``, step ``n`` from ``t = (n + shift) h``, and records one
+row per step (:meth:`Scheme.advance`; the iterative scheme runs the steps that converge at their
+first iterate compiled, :mod:`railjoint.solvers.fast_path`).  ``shift`` is 0 for a run in one
+step size; after a coarse approach (:mod:`railjoint.schedule`) it puts the fine steps' times on
+their grid.
 
 - :class:`Iterative`: save both states, predict the forces, step, evaluate the contact, restore
   and repeat (IQN-ILS or Aitken accelerated) until ``max |F~ - F| <= tolerance * P0``;
@@ -22,11 +25,12 @@ from .fast_path import FirstIterates
 class Scheme:
     """What the schemes share: the time loop over a range of steps."""
 
-    def advance(self, start: int, stop: int, h: float, data, iterations) -> None:
-        """Macro steps ``start .. stop - 1``: step ``n``'s iterations into ``iterations[n]``, its
-        :meth:`~railjoint.solvers.cosim.CoupledFmus.row` into ``data[n + 1]``."""
+    def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
+        """Macro steps ``start .. stop - 1`` (step ``n`` from ``t = (n + shift) h``): step ``n``'s
+        iterations into ``iterations[n]``, its :meth:`~railjoint.solvers.cosim.CoupledFmus.row`
+        into ``data[n + 1]``."""
         for n in range(start, stop):
-            time, forces, iterations[n] = self.step(n, h)
+            time, forces, iterations[n] = self.step(n, (n + shift) * h, h)
             data[n + 1] = self.system.row(time, forces)
 
 
@@ -36,9 +40,9 @@ class Explicit(Scheme):
     def __init__(self, system, first_forces, simulation: dict, p0: float):
         self.system, self.forces = system, tuple(first_forces)
 
-    def step(self, n: int, h: float):
-        self.forces = self.system.step(n * h, h, self.forces, may_roll_back=False)
-        return (n + 1) * h, self.forces, 1
+    def step(self, n: int, t: float, h: float):
+        self.forces = self.system.step(t, h, self.forces, may_roll_back=False)
+        return t + h, self.forces, 1
 
 
 class Jacobi(Scheme):
@@ -50,17 +54,17 @@ class Jacobi(Scheme):
         self.system = system
         self.applied = self.current = tuple(first_forces)  # forces of the states at t_{k-1}, t_k
 
-    def step(self, n: int, h: float):
+    def step(self, n: int, t: float, h: float):
         system = self.system
         x1, x2 = system.vehicle_outputs.values[:2]
         system.vehicle_forces.set(self.applied)
-        system.vehicle.do_step(n * h, h, False)
+        system.vehicle.do_step(t, h, False)
         system.track_inputs.set((x1, x2, self.applied[0], self.applied[1]))
-        system.track.do_step(n * h, h, False)
+        system.track.do_step(t, h, False)
         system.vehicle_outputs.get()
         system.track_outputs.get()
         self.applied, self.current = self.current, tuple(system.evaluate_contact())
-        return (n + 1) * h, self.current, 1
+        return t + h, self.current, 1
 
 
 class Iterative(Scheme):
@@ -84,32 +88,34 @@ class Iterative(Scheme):
         self.accepted = np.array([tuple(first_forces)] * 3, dtype=float)
         self.fast = FirstIterates.bind(system)
 
-    def advance(self, start: int, stop: int, h: float, data, iterations) -> None:
+    def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
         """Steps ``start .. stop - 1`` as :meth:`Scheme.advance`; with the fast path, each step
         that needs a second iterate (returned with its saved states and first iterate) is
         finished by :meth:`finish`, and the compiled loop resumes after it."""
         if self.fast is None:
-            return super().advance(start, stop, h, data, iterations)
+            return super().advance(start, stop, h, data, iterations, shift)
         n = start
         while n < stop:
-            n, pending = self.fast.run(n, stop, h, self.tolerance, self.accepted, data, iterations)
+            n, pending = self.fast.run(n, stop, h, self.tolerance, self.accepted, data, iterations,
+                                       shift)
             if pending is not None:
-                time, forces, iterations[n] = self.finish(n, h, *pending)
+                time, forces, iterations[n] = self.finish(n, (n + shift) * h, h, *pending)
                 data[n + 1] = self.system.row(time, forces)
                 n += 1
 
-    def step(self, n: int, h: float):
-        """Macro step ``n``: save both states, predict, the first iterate, then :meth:`finish`."""
+    def step(self, n: int, t: float, h: float):
+        """Macro step ``n`` over ``[t, t + h]``: save both states, predict, the first iterate,
+        then :meth:`finish`."""
         saved = self.system.vehicle.save(), self.system.track.save()
         forces = self.predict(n)
-        return self.finish(n, h, saved, forces, self.system.step(n * h, h, forces, may_roll_back=True))
+        return self.finish(n, t, h, saved, forces, self.system.step(t, h, forces, may_roll_back=True))
 
-    def finish(self, n: int, h: float, saved, forces, result):
-        """Macro step ``n`` from its first iterate (``result = H(forces)``, states ``saved``):
-        restore, accelerate and repeat until ``max |F~ - F| <= tolerance``, then free the saved
-        states and accept; returns the end time, the forces and the iterations."""
+    def finish(self, n: int, t: float, h: float, saved, forces, result):
+        """Macro step ``n`` over ``[t, t + h]`` from its first iterate (``result = H(forces)``,
+        states ``saved``): restore, accelerate and repeat until ``max |F~ - F| <= tolerance``,
+        then free the saved states and accept; returns the end time, the forces and the
+        iterations."""
         vehicle, track = self.system.vehicle, self.system.track
-        t = n * h
         self.acceleration.start_step()
         f1, f2 = result
         residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))

@@ -115,11 +115,12 @@ def _reals(functions, components, slave, which, refs, values):
 
 @njit(cache=True)
 def first_iterates(functions, components, refs, values, states, accepted, data, iterations, start, stop,
-                   h, tolerance):
+                   h, tolerance, shift):
     """Macro steps ``start .. stop - 1`` of the iterative scheme for as long as each converges at
     its first iterate; returns ``(n, how, slave, function, status)``.
 
-    Per step ``n`` (``t = n h``), as :meth:`~railjoint.solvers.coupling.Iterative.step` with
+    Per step ``n`` (``t = (n + shift) h``; ``shift`` is 0 but after a coarse approach), as
+    :meth:`~railjoint.solvers.coupling.Iterative.step` with
     :meth:`~railjoint.solvers.cosim.CoupledFmus.step`:
 
     1. ``fmi2GetFMUstate`` of the vehicle, then the track, into ``states[0]``, ``states[1]``;
@@ -144,7 +145,7 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
     state_slots = np.int64(states.ctypes.data)  # the two void* slots, 8 bytes each
     columns = data.shape[1]
     for n in range(start, stop):
-        t = n * h
+        t = (n + shift) * h
         for slave in range(VEHICLE, TRACK + 1):  # a range, not a tuple: compiles in a third of the time
             status = _state_call(functions[slave, GET_STATE], components[slave], state_slots + 8 * slave)
             if status > FMI2_WARNING:
@@ -224,14 +225,16 @@ class FirstIterates:
                      for slave in (system.vehicle, system.track, system.contact)]
         return None if None in addresses else cls(system, addresses)
 
-    def run(self, start: int, stop: int, h: float, tolerance: float, accepted, data, iterations):
-        """:func:`first_iterates` over steps ``start .. stop - 1``; returns ``(n, pending)``:
+    def run(self, start: int, stop: int, h: float, tolerance: float, accepted, data, iterations,
+            shift: int = 0):
+        """:func:`first_iterates` over steps ``start .. stop - 1`` (step n from ``(n + shift) h``);
+        returns ``(n, pending)``:
         ``n`` the first step not done and ``pending`` None when all are, else the step's saved
         states (vehicle, track), its forces ``F`` and the contact's answer ``F~`` at its first
         iterate.  A failed FMI call raises the slave's :class:`~railjoint.solvers.slave.SlaveError`."""
         n, how, slave, function, status = first_iterates(
             self.functions, self.components, self.refs, self.values, self.states, accepted, data,
-            iterations, start, stop, h, tolerance)
+            iterations, start, stop, h, tolerance, shift)
         if how == FAILED:
             self.slaves[slave].check(status, FUNCTIONS[function])
             raise AssertionError(f"status {status} of {FUNCTIONS[function]} is not a failure")
@@ -250,4 +253,4 @@ def warm() -> None:
     values = tuple(np.zeros(1) for _ in BATCHES)
     first_iterates(np.zeros((3, len(FUNCTIONS)), dtype=np.int64), np.zeros(3, dtype=np.int64), refs, values,
                    np.zeros(2, dtype=np.int64), np.zeros((3, 2)), np.zeros((1, 1)), np.ones(0, dtype=np.int32),
-                   0, 0, 1.0, 1.0)
+                   0, 0, 1.0, 1.0, 0)

@@ -37,6 +37,7 @@ from railjoint_track.track import TrackModel, check_track_parameters
 from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameters, static_wheel_load
 
 from . import monolithic_loop
+from .. import schedule
 from ..errors import ContactSolveError
 from ..helpers import progress_bar, tick
 from ..results.run import COLUMNS, FORCES, RunResult
@@ -77,7 +78,8 @@ def run(scenario: dict, progress: bool = False) -> RunResult:
     """Run the scenario as one monolithic system; the same time series as :func:`railjoint.solvers.cosim.run`."""
     sim = scenario["simulation"]
     h = sim["step"]
-    steps = int(round(sim["duration"] / h))
+    phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
+    steps = schedule.macro_steps(scenario)
     started = clock.perf_counter()
 
     vehicle_params = VehicleParameters(**scenario["vehicle"])
@@ -108,11 +110,15 @@ def run(scenario: dict, progress: bool = False) -> RunResult:
     bar = progress_bar(steps, progress)
     integrate = _integrate if not track.contact else _integrate_with_gaps
     try:
-        integrate(vehicle, track, data, iterations, h, 1.0 / g, NEWTON_TOLERANCE * p0,
-                  irregularity, bar)
+        n = 0
+        for first, last, stride in phases:  # rows n + 1 .. n + m: macro steps of stride h from first h
+            m = (last - first) // stride
+            integrate(vehicle, track, data[n:n + m + 1], iterations[n:n + m], stride * h, 1.0 / g,
+                      NEWTON_TOLERANCE * p0, irregularity, bar, first * h)
+            n += m
     finally:
         bar.close()
-    vehicle.time = steps * h
+    vehicle.time = phases[-1][1] * h
     columns = {name: data[:, i] for i, name in enumerate(COLUMNS)}
     return RunResult(columns, iterations, p0, clock.perf_counter() - started, track_peaks(track))
 
@@ -124,16 +130,18 @@ def track_peaks(track: TrackModel) -> dict:
             "max_support_force": support, "max_support_force_sleeper": int(support_sleeper)}
 
 
-def _integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity, bar) -> None:
-    """The time loop, compiled (:func:`railjoint.solvers.monolithic_loop.integrate`): per step,
-    the affine responses, Newton on F, commit, one output row."""
+def _integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity, bar,
+               start_time=0.0) -> None:
+    """The time loop from ``start_time`` [s] in steps of h, compiled
+    (:func:`railjoint.solvers.monolithic_loop.integrate`): per step, the affine responses, Newton
+    on F, commit, one output row."""
     monolithic_loop.integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity,
                               bar, MAX_NEWTON_ITERATIONS, MAX_HALVINGS, WHEEL_DOFS,
-                              ContactSolveError)
+                              ContactSolveError, start=start_time)
 
 
 def _integrate_with_gaps(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity,
-                         bar) -> None:
+                         bar, start_time=0.0) -> None:
     """:func:`_integrate` for a track with hanging sleepers (``TrackModel.contact``).
 
     The track's step is affine in the wheel forces only for a fixed set of closed gaps.  Each
@@ -158,7 +166,7 @@ def _integrate_with_gaps(vehicle, track, data, iterations, h, inv_g, tolerance, 
     zw1_index, zw2_index = WHEEL_DOFS
     f1, f2 = (float(f) for f in data[0, FORCES])
     for n in range(data.shape[0] - 1):
-        t1 = n * h + h
+        t1 = n * h + h + start_time if start_time else n * h + h
         x1 = start + speed * t1
         x2 = x1 - wheelbase
         positions = (x1, x2)

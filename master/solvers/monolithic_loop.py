@@ -262,9 +262,11 @@ def _specialise(KD):
 
 
 def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularity, bar,
-              max_iterations, max_halvings, wheel_dofs, error=RuntimeError, chunk=5000) -> None:
-    """Fill ``data[1:]`` and ``iterations`` from the static start in ``data[0]`` and the models'
-    states; advances ``vehicle.state`` and ``track.state`` in place.
+              max_iterations, max_halvings, wheel_dofs, error=RuntimeError, chunk=5000,
+              start=0.0) -> None:
+    """Fill ``data[1:]`` and ``iterations`` from the state in ``data[0]`` (the static start, or
+    the last row of an earlier phase at time ``start`` [s]) and the models' states, in steps of
+    h; advances ``vehicle.state`` and ``track.state`` in place.
 
     ``irregularity(x)`` [m] is the rail profile under a wheel at x, ``wheel_dofs`` the indices of
     zw1, zw2 in the vehicle's DOFs; the output rows are ``railjoint.results.run.COLUMNS``;
@@ -284,6 +286,8 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, irregularit
     motion = np.zeros((steps + 1, 3))
     motion[0, 0] = h
     motion[1:, 0] = np.arange(steps) * h + h
+    if start:
+        motion[1:, 0] += start
     motion[1:, 1] = p.start_position + p.speed * motion[1:, 0]
     motion[1:, 2] = motion[1:, 1] - 2.0 * p.half_wheelbase
     wheels = motion[1:, 1:].tolist()

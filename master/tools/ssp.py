@@ -34,7 +34,7 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 
-from ..errors import SspError
+from ..errors import ScenarioError, SspError
 from ..helpers import atomic_path
 from ..solvers.contract import REQUIRED, parameters
 from ..results.run import COLUMNS
@@ -79,6 +79,10 @@ def export_ssp(scenario: dict, fmus: dict, out_path) -> Path:
     contract).  The archive is written to a temporary file beside ``out_path`` and moved into
     place: ``out_path`` is either the complete package or left as it was.
     """
+    if scenario["simulation"]["approach_step"]:
+        raise ScenarioError("simulation.approach_step must be 0 for export-ssp: an SSP's "
+                            "fixed-step algorithm has one step (simulation.step); the coarse "
+                            "approach is the railjoint master's")
     files = {kind: Path(path) for kind, path in fmu_files(scenario, fmus).items()}
     descriptions = {kind: read_fmu_description(path, kind) for kind, path in files.items()}
     sources = _sources(files)

@@ -82,6 +82,14 @@ def test_every_track_model_is_bit_identical_over_the_joint(fmus, monkeypatch, fa
         assert np.count_nonzero(fast.columns["F1"] == 0.0) > 100
 
 
+def test_a_coarse_approach_is_bit_identical(fmus, monkeypatch, fast_steps):
+    """simulation.approach_step: both phases (coarse, then fine with its time shift)."""
+    fast, python = both_paths(fmus, monkeypatch, ["vehicle.start_position=25.0",
+                                                  "simulation.duration=0.1", "simulation.approach_step=1e-4"])
+    assert_identical(fast, python)
+    assert len(np.unique(np.round(np.diff(fast.columns["time"]), 12))) == 2 and sum(fast_steps) > 0
+
+
 def test_user_track_fmu_without_load_outputs_is_bit_identical(lumped, fmus, monkeypatch, fast_steps):
     fast, python = both_paths(fmus, monkeypatch, OVER_THE_JOINT + [f"track.fmu={lumped}", "simulation.step=5e-5"])
     assert_identical(fast, python)
