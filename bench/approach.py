@@ -5,7 +5,10 @@ For each approach step (0: the fine run, the reference), with the monolithic sol
 largest force, and the largest of their relative differences to the fine run.
 
 Run from the repository root: ``.venv/bin/python bench/approach.py [--solver monolithic|cosim]
-[--steps 0,4e-5,1e-4,2e-4]``.
+[--steps 0,4e-5,1e-4,2e-4] [--start 24.0] [--unchecked]``: ``--start`` sets
+``vehicle.start_position`` (default: the default scenario's 10 m of run-in; ``auto`` the
+studies' 0.75 m before the dip), ``--unchecked`` admits steps beyond the sleeper-passing limit
+(``simulation.check_step = false``).
 """
 import argparse
 
@@ -24,15 +27,25 @@ def main(argv=None) -> None:
     parser.add_argument("--solver", default="monolithic", choices=("monolithic", "cosim"))
     parser.add_argument("--steps", default="0,4e-5,1e-4,2e-4",
                         help="approach steps [s], comma-separated; the first is the reference")
+    parser.add_argument("--start", help="vehicle.start_position [m] or auto")
+    parser.add_argument("--unchecked", action="store_true", help="simulation.check_step = false")
     args = parser.parse_args(argv)
+    vehicle = {} if args.start is None else {
+        "start_position": args.start if args.start == "auto" else float(args.start)}
+    if args.start is not None:
+        vehicle_note = f"vehicle.start_position = {args.start}"
+    else:
+        vehicle_note = "the default start"
     reference = None
-    print(f"Default scenario, {args.solver} solver; (1) leading, (2) trailing wheel; the difference "
-          f"is the largest over P1, P2 and the largest force of both wheels.\n")
+    print(f"Default scenario ({vehicle_note}), {args.solver} solver; (1) leading, (2) trailing wheel; "
+          f"the difference is the largest over P1, P2 and the largest force of both wheels.\n")
     print("| approach_step [s] | macro steps | P1 (1) [kN] | P2 (1) [kN] | P1 (2) [kN] | P2 (2) [kN] "
           "| largest relative difference to the fine run |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for text in args.steps.split(","):
-        scenario = load_scenario(simulation={"approach_step": float(text), "solver": args.solver})
+        simulation = {"approach_step": float(text), "solver": args.solver,
+                      "check_step": not args.unchecked}
+        scenario = load_scenario(vehicle=vehicle, simulation=simulation)
         result = simulate(scenario)
         values = peaks(result)
         reference = reference or values

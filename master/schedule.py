@@ -28,17 +28,21 @@ MULTIPLE_TOLERANCE = 1e-9
 
 
 def first_feature(s: dict) -> float:
-    """Position [m] of the first change of the rail a wheel meets: the dip's start (a quadratic
-    or cosine dip of length L centred on ``joint.position``, or a measured profile's first
-    point), else the joint position (a step, a structural joint, hanging sleepers are at or
-    near it; a sleeper override elsewhere: its position)."""
-    joint, track = s["joint"], s["track"]
+    """Position [m] of the first change of the rail a wheel meets: the joint centre (a step, a
+    structural joint) or, if earlier, the dip's start (a quadratic or cosine dip of length L
+    centred on ``joint.position``, a measured profile's first point), a wheel radius earlier
+    with the rigid-wheel filter (the wheel meets a raised point that far ahead, at most), and
+    one sleeper spacing before a sleeper that differs (a hanging sleeper's void closes under the
+    wheel's deflection bowl)."""
+    joint, track, contact = s["joint"], s["track"], s["contact"]
     start = joint["position"]
     if joint["shape"] == "measured" and joint["profile"]:
         from railjoint_contact.geometry import read_profile
-        start = joint["position"] + float(read_profile(joint["profile"])[0][0])
+        start = min(start, joint["position"] + float(read_profile(joint["profile"])[0][0]))
     elif joint["depth"] > 0.0:
         start = joint["position"] - 0.5 * joint["length"]
+    if contact["wheel_filter"]:
+        start -= contact["wheel_radius"]
     for sleeper in track.get("sleeper", []):
         start = min(start, sleeper["index"] * track["sleeper_spacing"] - track["sleeper_spacing"])
     return start

@@ -22,6 +22,12 @@ The limits (docs/limits.md gives the measurements behind each number):
   largest local compliance (mid-element) and ``F = PEAK_FACTOR P0`` (``k_H`` grows as
   ``F^(1/3)``; P1 reaches about 2.3 P0 on the default scenario), see
   :func:`railjoint_track.feedback.max_feedback_gain`.
+- **Approach step** (``simulation.approach_step = H``, :mod:`railjoint.schedule`): the level rail
+  before the joint excites the track at the sleeper-passing frequency ``V / s`` (46 Hz at
+  100 km/h), which H must sample ``APPROACH_SAMPLES_PER_SLEEPER`` = 20 times a period:
+  ``H <= s / (20 V)``, 1.08 ms on the default scenario (``python bench/approach.py --steps
+  0,1e-4,1e-3,5e-3 --unchecked``: P1, P2 and the largest force within 9.8e-6 of the fine run's at
+  1e-3 s, 3.5e-4 at 5e-3 s).  Also the lagged couplings' limit above.
 - **Joint travel**: the wheel moves ``V h`` per step; the dip must span
   ``JOINT_STEPS`` = 10 steps (a shorter one is skipped between two samples).
 - **Joint slope**: the profile the wheel follows (the dip without a step, through the wheel
@@ -38,6 +44,7 @@ LAGGED_DAMPING_RATIO = 0.05
 LAG_STEPS = {"explicit": 1, "jacobi": 2}
 PEAK_FACTOR = 2.5
 JOINT_STEPS = 10
+APPROACH_SAMPLES_PER_SLEEPER = 20
 SLOPE_LIMIT = 0.05
 #: Measured cost of a step [s] per track degree of freedom and its fixed part, the run-time
 #: estimate for large meshes: 1000-step runs at 4, 16 and 32 elements per bay (812, 2972 and
@@ -143,6 +150,15 @@ def problems(s: dict) -> list[tuple[str, str]]:
             f"the contact period {1e3 * contact_period(s):.3g} ms): simulation.step <= "
             f'{lagged:.3g} s, or simulation.coupling = "iterative"')))
     approach = sim["approach_step"]
+    speed = s["vehicle"]["speed"]
+    if approach and speed > 0.0:
+        limit = s["track"]["sleeper_spacing"] / (APPROACH_SAMPLES_PER_SLEEPER * speed)
+        if approach > limit:
+            found.append(("simulation.approach_step", (
+                f"simulation.approach_step = {approach:g} s cannot follow the sleeper passing on "
+                f"the approach (V / sleeper_spacing = {speed / s['track']['sleeper_spacing']:.3g} Hz, "
+                f"{APPROACH_SAMPLES_PER_SLEEPER} steps a period): simulation.approach_step <= "
+                f"{limit:.3g} s")))
     if lagged is not None and approach > lagged:
         found.append(("simulation.approach_step", (
             f"simulation.approach_step = {approach:g} s is beyond the stability limit of the "

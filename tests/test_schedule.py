@@ -34,9 +34,9 @@ def test_phases_switch_10_ms_before_the_dip_on_the_fine_grid():
 def test_first_feature_of_a_measured_profile_a_step_and_a_hanging_sleeper():
     s = scenario.load(scenario.shipped("measured_joint"))
     positions = read_profile(s["joint"]["profile"])[0]
-    assert schedule.first_feature(s) == pytest.approx(s["joint"]["position"] + positions[0])
-    step = _scenario("joint.depth=0", "joint.step_height=0.001", "contact.wheel_filter=true")
-    assert schedule.first_feature(step) == 27.3
+    assert s["contact"]["wheel_filter"]  # the shipped scenario filters: a wheel radius earlier
+    assert schedule.first_feature(s) == pytest.approx(s["joint"]["position"] + positions[0]
+                                                      - s["contact"]["wheel_radius"])
     hanging = _scenario("track.sleeper=[{index = 40, gap = 0.001}]")
     assert schedule.first_feature(hanging) == pytest.approx(39 * 0.6)
 
@@ -47,6 +47,32 @@ def test_an_approach_step_not_a_multiple_is_refused(value, words):
     with pytest.raises(ScenarioError, match=words) as error:
         _scenario(f"simulation.approach_step={value}")
     assert "simulation.approach_step" in str(error.value)
+
+
+def test_refused_beyond_the_sleeper_passing_limit():
+    """H <= s / (20 V): 0.6 m / (20 x 27.78 m/s) = 1.08 ms at 100 km/h; 1e-3 s runs."""
+    assert schedule.ratio(_scenario("simulation.approach_step=1e-3")) == 50
+    with pytest.raises(ScenarioError, match=r"sleeper passing .* <= 0\.00108 s"):
+        _scenario("simulation.approach_step=1.2e-3")
+    assert _scenario("simulation.approach_step=1.2e-3", "simulation.check_step=false")
+
+
+def test_the_switch_is_never_after_the_joint_centre_and_leads_the_wheel_filter():
+    s = _scenario("joint.depth=0", "joint.step_height=0.001", "contact.wheel_filter=true")
+    assert schedule.first_feature(s) == pytest.approx(27.3 - s["contact"]["wheel_radius"])
+    late = _scenario("contact.wheel_filter=false")
+    assert schedule.first_feature(late) == pytest.approx(27.3 - 0.25)
+
+
+def test_peaks_are_not_read_from_coarse_samples():
+    """A switch too late for the windows (not reachable through a scenario): no P1 or P2 from
+    coarse samples, a note instead."""
+    h, t_c = 2e-5, 0.05
+    time = np.concatenate([np.arange(0, 600) * 1e-4, 0.06 + np.arange(0, 3000) * h])
+    force = 1e5 + 1e4 * np.sin(2 * np.pi * 40 * time)
+    peaks = wheel_peaks(time, force, 25.0 * time, 25.0 * t_c, 1e5)
+    assert peaks["P1"] is None and "fine step" in peaks["P1_note"]
+    assert peaks["P2"] is None and "fine step" in peaks["P2_note"]
 
 
 def test_refused_with_a_random_irregularity_and_beyond_the_lagged_limits():

@@ -96,10 +96,19 @@ def fine_step(time) -> float:
     return float(time[-1] - time[-2])
 
 
-def _uniform(time, lo: int, hi: int) -> bool:
-    """Whether samples ``lo..hi`` are evenly spaced (to round-off of ``N h``)."""
+def fine_start(time) -> int:
+    """The index of the first sample of the run's fine-step part (0 on an even grid; after a
+    ``simulation.approach_step``, the switch): every step from there is :func:`fine_step`."""
+    steps = np.diff(np.asarray(time, dtype=float))
+    coarse = np.nonzero(np.abs(steps - steps[-1]) > 1e-6 * steps[-1])[0] if len(steps) else []
+    return int(coarse[-1]) + 1 if len(coarse) else 0
+
+
+def _on_fine_step(time, lo: int, hi: int) -> bool:
+    """Whether samples ``lo..hi`` are :func:`fine_step` apart (to round-off of ``N h``)."""
+    fine = fine_step(time)
     steps = np.diff(time[lo:hi + 1])
-    return bool(np.all(np.abs(steps - steps[-1]) <= 1e-6 * steps[-1]))
+    return bool(np.all(np.abs(steps - fine) <= 1e-6 * fine))
 
 
 def contact_loss(time, force) -> dict:
@@ -109,7 +118,7 @@ def contact_loss(time, force) -> dict:
     air = np.asarray(force) <= 0.0
     if not air.any():
         return {"first_time": None, "time_in_air": 0.0}
-    if len(time) > 2 and not _uniform(np.asarray(time, dtype=float), 0, len(time) - 1):
+    if len(time) > 2 and fine_start(time) > 0:
         in_air = float(sample_steps(time)[air].sum())
     else:
         in_air = float(air.sum() * (float(time[1] - time[0]) if len(time) > 1 else 0.0))
@@ -123,6 +132,9 @@ def first_impact_peak(time, force, t_c: float, static_load: float):
     inside = np.nonzero((time >= start) & (time <= stop))[0]
     if len(inside) < 3:
         return None, None, "the P1 window holds fewer than 3 samples"
+    if not _on_fine_step(time, max(inside[0] - 1, 0), min(inside[-1] + 1, len(time) - 1)):
+        return None, None, ("the P1 window is not all on the fine step (simulation.approach_step "
+                            "ends too late)")
     f_c = float(np.interp(t_c, time, force))
     in_air = f_c <= 0.0
     floor = P1_PROMINENCE_FLOOR * static_load
@@ -167,7 +179,7 @@ def low_passed_peak(time, force, t_c: float, cutoff: float = P2_CUTOFF):
     lo, hi = inside[0] - 1, inside[-1] + 1          # one neighbour on each side
     if lo - half < 0 or hi + half >= len(force):
         return None, None, "the run does not cover the P2 window and the filter's half-width"
-    if not _uniform(time, lo - half, hi + half):
+    if not _on_fine_step(time, lo - half, hi + half):
         return None, None, ("the P2 window and the filter's half-width are not all on the fine "
                             "step (simulation.approach_step ends too late)")
     filtered = np.convolve(force[lo - half:hi + half + 1], kernel, mode="valid")  # samples lo..hi

@@ -164,6 +164,8 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
     h = sim["step"]
     phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
     steps = schedule.macro_steps(scenario)
+    if len(phases) > 1:
+        _check_variable_step(system)
     started = clock.perf_counter()
     p0, first = system.initialize(scenario, 0.0, phases[-1][1] * h)
     data = np.empty((steps + 1, len(COLUMNS)))
@@ -179,6 +181,16 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
     return RunResult(columns, iterations, p0, clock.perf_counter() - started, system.peaks())
 
 
+def _check_variable_step(system: CoupledFmus) -> None:
+    """:class:`ContractError` unless every FMU declares ``canHandleVariableCommunicationStepSize``
+    (a coarse approach changes the communication step once)."""
+    for slave in (system.vehicle, system.track, system.contact):
+        if not slave.model_description.coSimulation.canHandleVariableCommunicationStepSize:
+            raise ContractError(f"{slave.label} FMU does not declare canHandleVariableCommunicationStepSize, "
+                                f"which simulation.approach_step needs (it changes the step once); set "
+                                f"simulation.approach_step = 0")
+
+
 def _loop(scheme, data, iterations, phases, h: float, bar) -> None:
     """The time loop over the ``phases`` of :func:`railjoint.schedule.boundaries` (``(first,
     last, stride)``: macro steps of ``stride h`` from ``first h`` to ``last h``), in chunks of
@@ -189,6 +201,7 @@ def _loop(scheme, data, iterations, phases, h: float, bar) -> None:
     for first, last, stride in phases:
         end = done + (last - first) // stride
         shift = first // stride - done  # macro step n starts at (n + shift) stride h = N h
+        scheme.start_phase(done)
         for start in range(done, end, PROGRESS_EVERY):
             stop = min(start + PROGRESS_EVERY, end)
             scheme.advance(start, stop, stride * h, data, iterations, shift)

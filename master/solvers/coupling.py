@@ -25,6 +25,10 @@ from .fast_path import FirstIterates
 class Scheme:
     """What the schemes share: the time loop over a range of steps."""
 
+    def start_phase(self, n: int) -> None:
+        """A new step size from macro step ``n`` on (:mod:`railjoint.schedule`): nothing to forget
+        for a scheme with no memory of earlier steps."""
+
     def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
         """Macro steps ``start .. stop - 1`` (step ``n`` from ``t = (n + shift) h``): step ``n``'s
         iterations into ``iterations[n]``, its :meth:`~railjoint.solvers.cosim.CoupledFmus.row`
@@ -87,6 +91,18 @@ class Iterative(Scheme):
         #: the last three accepted forces (rows, newest last; columns: wheels)
         self.accepted = np.array([tuple(first_forces)] * 3, dtype=float)
         self.fast = FirstIterates.bind(system)
+        self.simulation = simulation
+        self.phase_start = 0  # the macro step the current step size started at
+
+    def start_phase(self, n: int) -> None:
+        """A new step size from macro step ``n`` on: the predictor counts the accepted steps from
+        there (the last accepted force is the new phase's start value, so its extrapolation
+        uses only points one new step apart), and the accelerator forgets the secant columns of
+        the old step size (IQN-ILS reuses those of the last accepted steps: a Jacobian of a step
+        of H is a poor one for h, measured up to non-convergence at H = 5e-3 s)."""
+        self.phase_start = n
+        if n:
+            self.acceleration = accelerator(self.simulation["acceleration"])
 
     def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
         """Steps ``start .. stop - 1`` as :meth:`Scheme.advance`; with the fast path, each step
@@ -97,7 +113,7 @@ class Iterative(Scheme):
         n = start
         while n < stop:
             n, pending = self.fast.run(n, stop, h, self.tolerance, self.accepted, data, iterations,
-                                       shift)
+                                       shift, self.phase_start)
             if pending is not None:
                 time, forces, iterations[n] = self.finish(n, (n + shift) * h, h, *pending)
                 data[n + 1] = self.system.row(time, forces)
@@ -140,10 +156,12 @@ class Iterative(Scheme):
         return t + h, (f1, f2), k
 
     def predict(self, n: int) -> tuple:
-        """Both wheels' forces extrapolated from the last three accepted ones
-        (:func:`railjoint.helpers.predict_force`; ``n`` steps accepted so far)."""
+        """Both wheels' forces at the end of macro step ``n`` extrapolated from the last three
+        accepted ones (:func:`railjoint.helpers.predict_force`; ``n - phase_start`` steps
+        accepted at this step size so far)."""
         (a1, a2), (b1, b2), (c1, c2) = self.accepted.tolist()
-        return (predict_force(a1, b1, c1, n), predict_force(a2, b2, c2, n))
+        accepted = n - self.phase_start
+        return (predict_force(a1, b1, c1, accepted), predict_force(a2, b2, c2, accepted))
 
 
 #: The schemes by ``simulation.coupling``.

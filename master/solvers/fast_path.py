@@ -115,17 +115,18 @@ def _reals(functions, components, slave, which, refs, values):
 
 @njit(cache=True)
 def first_iterates(functions, components, refs, values, states, accepted, data, iterations, start, stop,
-                   h, tolerance, shift):
+                   h, tolerance, shift, phase_start):
     """Macro steps ``start .. stop - 1`` of the iterative scheme for as long as each converges at
     its first iterate; returns ``(n, how, slave, function, status)``.
 
-    Per step ``n`` (``t = (n + shift) h``; ``shift`` is 0 but after a coarse approach), as
+    Per step ``n`` (``t = (n + shift) h``; ``shift`` and ``phase_start``, the macro step this step
+    size started at, are 0 but after a coarse approach), as
     :meth:`~railjoint.solvers.coupling.Iterative.step` with
     :meth:`~railjoint.solvers.cosim.CoupledFmus.step`:
 
     1. ``fmi2GetFMUstate`` of the vehicle, then the track, into ``states[0]``, ``states[1]``;
     2. ``F = predict_force`` of each wheel from ``accepted`` (3 x 2, the last three accepted
-       forces, newest last) with ``n`` steps accepted;
+       forces, newest last) with ``n - phase_start`` steps accepted;
     3. vehicle ``F1, F2 = F``, ``fmi2DoStep(t, h)``, read ``x1, x2, zw1, zw2``; track
        ``x1, x2, F1, F2``, ``fmi2DoStep(t, h)``, read its outputs; contact
        ``x1, x2, zw1, zw2, zr1, zr2``, read ``F~1, F~2, irr1, irr2``;
@@ -150,8 +151,8 @@ def first_iterates(functions, components, refs, values, states, accepted, data, 
             status = _state_call(functions[slave, GET_STATE], components[slave], state_slots + 8 * slave)
             if status > FMI2_WARNING:
                 return n, FAILED, slave, GET_STATE, status
-        forces[0] = _predict(accepted[0, 0], accepted[1, 0], accepted[2, 0], n)
-        forces[1] = _predict(accepted[0, 1], accepted[1, 1], accepted[2, 1], n)
+        forces[0] = _predict(accepted[0, 0], accepted[1, 0], accepted[2, 0], n - phase_start)
+        forces[1] = _predict(accepted[0, 1], accepted[1, 1], accepted[2, 1], n - phase_start)
         status = _reals(functions, components, VEHICLE, SET_REAL, r_forces, forces)
         if status > FMI2_WARNING:
             return n, FAILED, VEHICLE, SET_REAL, status
@@ -226,15 +227,16 @@ class FirstIterates:
         return None if None in addresses else cls(system, addresses)
 
     def run(self, start: int, stop: int, h: float, tolerance: float, accepted, data, iterations,
-            shift: int = 0):
-        """:func:`first_iterates` over steps ``start .. stop - 1`` (step n from ``(n + shift) h``);
+            shift: int = 0, phase_start: int = 0):
+        """:func:`first_iterates` over steps ``start .. stop - 1`` (step n from ``(n + shift) h``,
+        this step size since step ``phase_start``);
         returns ``(n, pending)``:
         ``n`` the first step not done and ``pending`` None when all are, else the step's saved
         states (vehicle, track), its forces ``F`` and the contact's answer ``F~`` at its first
         iterate.  A failed FMI call raises the slave's :class:`~railjoint.solvers.slave.SlaveError`."""
         n, how, slave, function, status = first_iterates(
             self.functions, self.components, self.refs, self.values, self.states, accepted, data,
-            iterations, start, stop, h, tolerance, shift)
+            iterations, start, stop, h, tolerance, shift, phase_start)
         if how == FAILED:
             self.slaves[slave].check(status, FUNCTIONS[function])
             raise AssertionError(f"status {status} of {FUNCTIONS[function]} is not a failure")
@@ -253,4 +255,4 @@ def warm() -> None:
     values = tuple(np.zeros(1) for _ in BATCHES)
     first_iterates(np.zeros((3, len(FUNCTIONS)), dtype=np.int64), np.zeros(3, dtype=np.int64), refs, values,
                    np.zeros(2, dtype=np.int64), np.zeros((3, 2)), np.zeros((1, 1)), np.ones(0, dtype=np.int32),
-                   0, 0, 1.0, 1.0, 0)
+                   0, 0, 1.0, 1.0, 0, 0)

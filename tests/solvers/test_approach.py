@@ -72,3 +72,22 @@ def test_hanging_sleepers_under_an_approach_step():
     for a, b in zip(_peaks(coarse, coarse_s), _peaks(fine, fine_s)):
         for key in ("P1", "P2", "max_force"):
             assert a[key] == pytest.approx(b[key], rel=1e-6), key
+
+
+def test_the_coupling_starts_afresh_at_the_switch(fmus):
+    """A coarse step's secant columns and predictor would slow the first fine steps (measured
+    41-44 iterations at H = 2e-3 s, no convergence at 5e-3 s): with them reset at the switch the
+    first fine steps take as few iterations as the rest."""
+    s = scenario.load(None, BASE + ["simulation.approach_step=1e-3"])
+    result = cosim.run(s, fmus, progress=False)
+    (_, switch, k), _ = schedule.boundaries(s)
+    first_fine = result.iterations[switch // k:switch // k + 3]
+    assert first_fine.max() <= 4, first_fine
+    track = result.track_peaks
+    assert track["max_pad_force"] > 0 and track["max_support_force"] > 0
+
+
+def test_track_loads_equal_the_fine_run(runs):
+    fine_s, _, fine, coarse = runs
+    for key in ("max_pad_force", "max_support_force"):
+        assert coarse.track_peaks[key] == pytest.approx(fine.track_peaks[key], rel=1e-6), key

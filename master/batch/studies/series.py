@@ -11,7 +11,7 @@ import numpy as np
 
 from ... import formulas
 from ...helpers import relative_change as change
-from ...results.peaks import wheel_peaks
+from ...results.peaks import fine_start, wheel_peaks
 from .common import (LONG_APPROACH, Study, check_scenario, header, kn, ok_rows,
                            passage_timing, pct, scenario_of, table, variant, write_csv)
 from .matched import matched_three_layer, static_point_stiffness
@@ -197,7 +197,11 @@ def _row_label(row) -> str:
 
 
 def sleeper_measures(series) -> dict:
-    """Peaks and spectrum measures of the central sleeper's response in a time series."""
+    """Peaks and spectrum measures of the central sleeper's response in a time series (its
+    fine-step part: :func:`railjoint.results.peaks.fine_start`, all of it but after a coarse
+    approach step)."""
+    first = fine_start(series["time"])
+    series = {name: np.asarray(values)[first:] for name, values in series.items()}
     step = float(series["time"][1] - series["time"][0])
     f, z_amp = amplitude_spectrum(series["z_sleeper_mon"], step)
     _, a_amp = amplitude_spectrum(series["a_sleeper_mon"], step)
