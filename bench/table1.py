@@ -24,7 +24,7 @@ from compare import kept_block  # bench/compare.py, beside this script
 
 from railjoint import scenario
 from railjoint.results import summary as results
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import cosim, fast_path, monolithic
 from railjoint.tools import build
 from railjoint.solvers.slave import Slave
 from railjoint_track.track import TrackMesh, TrackModel
@@ -37,6 +37,7 @@ PAPER_SECONDS = {1: 75.5, 4: 728.0, 7: 2315.1}
 #: Physics methods timed inside the FMUs (the slaves import the same modules as this process);
 #: those a version of the models lacks are left out.
 PHYSICS = tuple((cls, name, label) for cls, name, label in (
+    (TrackModel, "fmu_step", "track physics: TrackModel.fmu_step (the FMU's doStep, one compiled call)"),
     (TrackModel, "step", "track physics: TrackModel.step"),
     (TrackModel, "step_response", "track physics: TrackModel.step_response"),
     (TrackModel, "_respond", "track physics: TrackModel._respond (force-free part, cached)"),
@@ -164,9 +165,21 @@ def _timer_overhead_ns(timers_class=Timers, samples=200_000) -> float:
 
 
 def breakdown(elements: int, fmus: dict, duration) -> dict:
-    """One instrumented co-simulation: per-macro-step microseconds by FMI call and physics."""
+    """One instrumented co-simulation on the master's Python path (the compiled first-iterate
+    loop, :mod:`railjoint.solvers.fast_path`, switched off: its FMI calls bypass the timed
+    ``Slave`` functions): per-macro-step microseconds by FMI call and physics; and the coupling
+    loop's time per macro step of an uninstrumented run with the fast path (the default)."""
     s = load(elements, duration)
+    fast = Timers()
+    saved_loop = cosim._loop
+    cosim._loop = fast.wrap(cosim._loop, "loop")
+    try:
+        cosim.run(s, fmus, progress=False)
+    finally:
+        cosim._loop = saved_loop
     timers = Timers()
+    bind = fast_path.FirstIterates.bind
+    fast_path.FirstIterates.bind = classmethod(lambda cls, system: None)
     saved = {"Slave": cosim.Slave, "_loop": cosim._loop}
     originals = [(cls, name, getattr(cls, name)) for cls, name, _ in PHYSICS]
     cosim.Slave = _timed_slave_class(timers)
@@ -179,10 +192,12 @@ def breakdown(elements: int, fmus: dict, duration) -> dict:
         total = time.perf_counter() - started
     finally:
         cosim.Slave, cosim._loop = saved["Slave"], saved["_loop"]
+        fast_path.FirstIterates.bind = bind
         for cls, name, original in originals:
             setattr(cls, name, original)
     steps = len(result.iterations)
     return {"elements": elements, "steps": steps, "wall": total,
+            "fast_loop_us": fast.ns["loop"] / steps / 1e3,
             "iterations": float(result.iterations.mean()),
             "ns": timers.ns, "calls": timers.calls, "overhead_ns": _timer_overhead_ns()}
 
@@ -273,6 +288,11 @@ def report(rows: list[dict], b: dict | None, args, machine_lines: list[str]) -> 
                    ("monolithic, 4 elements per bay", four["monolithic"], 1.0, "s")]
         if 1 in by_elements and 7 in by_elements:
             targets.append(("co-simulation growth 1 -> 7 elements per bay", growth, 1.5, "x"))
+        lines += ["", f"At 4 elements per bay the co-simulation takes {four['cosim']:.2f} s and the "
+                      f"monolithic solver {four['monolithic']:.2f} s: {PAPER_SECONDS[4] / four['cosim']:,.0f} "
+                      f"and {PAPER_SECONDS[4] / four['monolithic']:,.0f} times less than the paper's "
+                      f"{PAPER_SECONDS[4]:g} s (the paper's machine and code differ: a scale, "
+                      "not a like-for-like comparison)."]
         lines += ["", "Targets (issue 4); wall times on this VM vary by 10-20 % between identical "
                       "runs, so a value within that of its target is at the edge:", "",
                   "| target | measured | limit | status |", "| --- | ---: | ---: | --- |"]
@@ -291,9 +311,12 @@ def report(rows: list[dict], b: dict | None, args, machine_lines: list[str]) -> 
         lines.append(f"| {r['elements']} | " + " | ".join(cells) + " |")
     if b is not None:
         lines += ["", f"## Co-simulation macro step at {b['elements']} elements per bay", "",
-                  f"One instrumented run ({b['steps']} macro steps, {b['iterations']:.2f} coupling "
-                  f"iterations per step, {b['wall']:.2f} s with the timers). Each FMI call the "
-                  "master makes is timed by a wrapper around fmpy's ctypes function, so a row "
+                  f"One instrumented run on the master's Python path ({b['steps']} macro steps, "
+                  f"{b['iterations']:.2f} coupling iterations per step, {b['wall']:.2f} s with the "
+                  "timers; the compiled first-iterate loop, railjoint/solvers/fast_path.py, is off "
+                  "here, since its FMI calls bypass the timers: with it, the default, the coupling "
+                  f"loop takes {b['fast_loop_us']:.1f} us per macro step, uninstrumented). Each "
+                  "FMI call the master makes is timed by a wrapper around fmpy's ctypes function, so a row "
                   "includes the pythonfmu C++/Python crossing and the slave's Python code; the "
                   "'of which' rows time the physics methods inside the FMUs. The timers' own "
                   f"cost ({b['overhead_ns']:.0f} ns a call, calibrated) is removed from the "
