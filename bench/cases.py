@@ -126,7 +126,11 @@ def first_dostep_case(args) -> dict:
         "first = time.perf_counter() - started\n"
         "started = time.perf_counter()\n"
         "assert execution.step(100)\n"
-        "print(json.dumps({'first': first, 'next': (time.perf_counter() - started) / 100}))\n")
+        "print(json.dumps({'first': first, 'next': (time.perf_counter() - started) / 100}), flush=True)\n"
+        # the execution (and with it the FMU instance) freed before the interpreter's exit: left
+        # to the interpreter's teardown, about 1 run in 40 aborted there (measured; with this, 0
+        # in 70)
+        "del execution\n")
     done = subprocess.run([sys.executable, "-c", script, str(fmu)], check=True,
                           capture_output=True, text=True, env=os.environ)
     values = json.loads(done.stdout.strip().splitlines()[-1])
