@@ -6,9 +6,10 @@ force-free response and, for the wheels' elements, cached rows of ``K_eff^-1``
 product (:class:`railjoint_vehicle.newmark.NewmarkAffine`); the compressions ``c - A F`` with
 the joint irregularity (:func:`railjoint_contact.hertz.joint_irregularity`, compiled from its
 source); the predictor; Newton on the Hertz equations (:func:`newton`); the commit to both
-models and one output row.  The shape functions and the local compliance
-``c(xi)`` (added once to each wheel's own compliance and rail displacement) are
-:mod:`railjoint_track.beam`'s, compiled from their source: one implementation of each piece.
+models and one output row.  The wheels' elements, shape functions and local compliance
+``c(xi)`` (added once to each wheel's own compliance and rail displacement) and the load
+recording are the track FMU's own compiled pieces (:func:`railjoint_track.kernels.wheel_geometry`,
+:func:`railjoint_track.kernels.record_loads`): one implementation of each.
 
 The loop runs in chunks of steps (so a progress bar moves and Ctrl-C is seen); what carries
 from one step to the next (forces of the last three steps, the elements of the cached rows)
@@ -22,18 +23,15 @@ import math
 
 import numpy as np
 
-from railjoint_track import aot, beam, kernel_cache, kernels
+from railjoint_track import aot, kernel_cache, kernels
 from railjoint_track.aot import njit
 
 from .. import helpers
 
 #: Compiled code of these files is inlined into this module's cached kernels (kernel_cache).
-KERNEL_SOURCES = (kernels.__file__, beam.__file__, kernel_cache.__file__, helpers.__file__)
+KERNEL_SOURCES = (kernels.__file__, kernel_cache.__file__, helpers.__file__)
 
 FASTMATH = kernels.FASTMATH
-_hermite = njit(beam.hermite_shape)
-_timoshenko = njit(beam.timoshenko_shape)
-_local_compliance = njit(beam.local_compliance)
 _predict = njit(helpers.predict_force)
 
 #: Status codes of the loop: all steps done, or Newton failed at the step returned with it.
@@ -88,67 +86,16 @@ def newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance, max_iterations,
     return f1, f2, -1, update, norm
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _shape(x, mesh, nodes, lengths, phis):
-    """``(element, shape functions, local compliance)`` at position x, as
-    ``TrackMesh.element_at`` and ``TrackModel``: ``mesh = [element length, phi, timoshenko,
-    EI, uniform]``; a mesh that is not uniform (a joint gap) gives its node positions, element
-    lengths and Timoshenko phis."""
-    count = lengths.shape[0]
-    timoshenko = mesh[2] > 0.0
-    if mesh[4] > 0.0:
-        length, phi = mesh[0], mesh[1]
-        e = min(max(int(x / length), 0), count - 1)
-        xi = x / length - e
-    else:
-        e = min(max(np.searchsorted(nodes, x, side="right") - 1, 0), count - 1)
-        length, phi = lengths[e], phis[e]
-        xi = (x - nodes[e]) / length
-    shear = phi if timoshenko else 0.0
-    local = _local_compliance(xi, length, mesh[3], shear)
-    if timoshenko:
-        return e, _timoshenko(xi, length, phi), local
-    return e, _hermite(xi, length), local
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _record_loads(track, indptr, indices, values, sleepers, monitor, peaks):
-    """``TrackModel.record_loads`` (no hanging sleepers): the pad and support forces of every
-    sleeper, ``loads @ [u, u']``, into the running maxima ``peaks``; returns the monitor
-    sleeper's pad and support forces [N]."""
-    n = track.shape[1]
-    best = np.full(2, -np.inf)
-    where = np.zeros(2, dtype=np.int64)
-    monitor_pad = monitor_support = 0.0
-    for row in range(2 * sleepers):
-        total = 0.0
-        for k in range(indptr[row], indptr[row + 1]):
-            column = indices[k]
-            value = track[0, column] if column < n else track[1, column - n]
-            total += values[k] * value
-        side, sleeper = (0, row) if row < sleepers else (1, row - sleepers)
-        if total > best[side]:  # the first largest, as argmax
-            best[side], where[side] = total, sleeper
-        if sleeper == monitor:
-            if side == 0:
-                monitor_pad = total
-            else:
-                monitor_support = total
-    for side in range(2):  # as record_loads: a new maximum, or the first (NaN) one
-        if not best[side] <= peaks[2 * side]:
-            peaks[2 * side], peaks[2 * side + 1] = best[side], where[side]
-    return monitor_pad, monitor_support
-
-
 @njit(inline="always", fastmath=FASTMATH)
 def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
           operator, factor, rows, elements, geometry, points, loads, carry, work, data,
           iterations, kd):
     diagonals, offsets, sources = operator
     forward, backward, pivots = factor
-    element_dofs, mesh, nodes, lengths, phis = geometry
+    element_dofs, mesh, nodes, table = geometry
     monitor_dofs, monitor_shape, sleeper, wheel_dofs = points
-    loads_indptr, loads_indices, loads_values, sleepers, monitor_index, load_peaks = loads
+    loads_indptr, loads_indices, loads_values, counts, monitor_loads, load_peaks = loads
+    sleepers, monitor_index = counts[0], counts[1]
     h = motion[0, 0]
     inv_g, tolerance = newton_settings[0], newton_settings[1]
     max_iterations, max_halvings = int(newton_settings[2]), int(newton_settings[3])
@@ -163,8 +110,9 @@ def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
         # track: the free response and, for a wheel that entered another element, its rows of
         # K_eff^-1: all solved at one call site (rows[:8] the rows, rows[8] the free response)
         kernels.history_product(track, h, diagonals, offsets, sources, rows[8], history)
-        e1, n1, local1 = _shape(x1, mesh, nodes, lengths, phis)
-        e2, n2, local2 = _shape(x2, mesh, nodes, lengths, phis)
+        e1, s11, s12, s13, s14, local1 = kernels.wheel_geometry(x1, mesh, nodes, table)
+        e2, s21, s22, s23, s24, local2 = kernels.wheel_geometry(x2, mesh, nodes, table)
+        n1, n2 = (s11, s12, s13, s14), (s21, s22, s23, s24)  # the shape functions
         refresh1, refresh2 = e1 != elements[0], e2 != elements[1]
         for r in range(8):
             if (r < 4 and refresh1) or (r >= 4 and refresh2):
@@ -230,8 +178,9 @@ def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
         row[0], row[1], row[2], row[3], row[4] = t1, x1, x2, f1, f2
         row[5], row[6], row[7], row[8] = vehicle[w1], vehicle[w2], zr1, zr2
         row[9], row[10], row[11], row[12] = z_mon, a_mon, track[0, sleeper], track[2, sleeper]
-        row[13], row[14] = _record_loads(track, loads_indptr, loads_indices, loads_values,
-                                         sleepers, monitor_index, load_peaks)
+        kernels.record_loads(track, loads_indptr, loads_indices, loads_values, sleepers,
+                             monitor_index, load_peaks, monitor_loads)
+        row[13], row[14] = monitor_loads[0], monitor_loads[1]
         row[15], row[16] = profile[n, 0], profile[n, 1]
     carry[0], carry[1], carry[2], carry[3], carry[4], carry[5] = f1, f2, f1_prev, f2_prev, g1, g2
     return DONE, last
@@ -281,9 +230,9 @@ LOOP_SIGNATURE = (
      (_M, _I, _I),                              # operator: diagonals, offsets, sources
      (_M, _M, _V),                              # factor: forward, backward, pivots
      _M, _I,                                    # rows, elements
-     ("i8[:, ::1]", _V, _V, _V, _V),            # geometry: element dofs, mesh, nodes, lengths, phis
+     ("i8[:, ::1]", _V, _V, _M),                # geometry: element dofs, mesh, nodes, table
      (_I, _V, _I8, _I),                         # points: monitor dofs, shape, sleeper, wheel dofs
-     (_I, _I, _V, _I8, _I8, _V),                # loads: CSR, sleepers, monitor, peaks
+     (_I, _I, _V, _I, _V, _V),                  # loads: CSR, [sleepers, monitor], its loads, peaks
      _V, _V, _M, "i4[::1]"),                    # carry, work, data, iterations
     (_I8, _I8))                                 # (status, step)
 NEWTON_SIGNATURE = ((_F8,) * 10 + (_I8, _I8), (_F8, _F8, _I8, _F8, _F8))
@@ -339,15 +288,7 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
         irregularity = np.array([(profile.at(a), profile.at(b)) for a, b in motion[1:, 1:].tolist()])
     affine = vehicle.newmark(h).matrix
     arrays = track.kernel_arrays(h)
-    n, grid = track.mesh.size, track.mesh
-    phi = grid.phi
-    mesh = np.array([grid.element_length if grid.uniform else 0.0,
-                     0.0 if phi is None or not grid.uniform else phi,
-                     0.0 if phi is None else 1.0, grid.bending_stiffness,
-                     1.0 if grid.uniform else 0.0])
-    phis = (np.zeros(len(grid.element_lengths)) if grid.element_phis is None
-            else np.asarray(grid.element_phis, dtype=float))
-    loads = track.load_operator()
+    n = track.mesh.size
     kernel = arrays
     arrays = dict(
         motion=motion, profile=irregularity,
@@ -357,12 +298,10 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
         operator=(kernel["diagonals"], kernel["offsets"], kernel["sources"]),
         factor=(kernel["forward"], kernel["backward"], kernel["pivots"]),
         rows=np.empty((9, n)), elements=np.full(2, -1, dtype=np.int64),
-        geometry=(kernel["element_dofs"], mesh, np.asarray(grid.positions, dtype=float),
-                  np.asarray(grid.element_lengths, dtype=float), phis),
+        geometry=kernel["geometry"],
         points=(kernel["monitor_dofs"], kernel["monitor_shape"], kernel["sleeper"],
                 np.array(wheel_dofs, dtype=np.int64)),
-        loads=(loads["indptr"], loads["indices"], loads["values"], loads["sleepers"],
-               loads["monitor"], track.load_peaks),
+        loads=(*kernel["loads"], track.load_peaks),
         carry=np.array([data[0, 3], data[0, 4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         work=np.empty(8 + affine.shape[0] + n), data=data, iterations=iterations)
     loop, arguments = compiled(track.bandwidth), tuple(arrays.values())  # in the loop's order

@@ -1165,9 +1165,12 @@ class TrackModel:
 
     def kernel_arrays(self, h: float) -> dict:
         """The arrays the compiled step works on, for a solver that runs its own compiled loop
-        on :mod:`railjoint_track.kernels` (the monolithic solver): the factor of ``K_eff`` for
-        step size h, the history operator and its work space, the element DOF table, the
-        monitor point and sleeper."""
+        on :mod:`railjoint_track.kernels` (the monolithic solver; no hanging sleepers): the
+        factor of ``K_eff`` for step size h, the history operator and its work space, the
+        geometry :func:`railjoint_track.kernels.wheel_geometry` takes (after the element DOF
+        table), the load map :func:`railjoint_track.kernels.record_loads` takes (CSR
+        ``indptr``, ``indices``, ``values``, ``[sleepers, monitor sleeper]``, the monitor's
+        loads), the monitor point and sleeper."""
         if h != self._step_size:
             self._prepare(h)
         diagonals, offsets, sources, _ = self._operator
@@ -1175,8 +1178,7 @@ class TrackModel:
         dofs, shape = self._monitor
         return {"forward": forward, "backward": backward, "pivots": pivots,
                 "diagonals": diagonals, "offsets": offsets, "sources": sources,
-                "history": self._history,
-                "element_dofs": np.ascontiguousarray(self.mesh.element_dofs, dtype=np.int64),
+                "history": self._history, "geometry": self._geometry, "loads": self._load_map,
                 "monitor_dofs": np.asarray(dofs, dtype=np.int64), "monitor_shape": shape,
                 "sleeper": int(self._monitor_sleeper)}
 
@@ -1355,16 +1357,6 @@ class TrackModel:
             return float(pad[self._monitor_index]), float(support[self._monitor_index])
         pad, support = self._monitor_loads @ self.state[:2].reshape(-1)
         return float(pad), float(support)
-
-    def load_operator(self) -> dict:
-        """The map :meth:`record_loads` applies, for a compiled loop that records the loads
-        itself (the monolithic solver; no hanging sleepers): ``loads`` (2 sleepers x 2n, CSR:
-        ``indptr``, ``indices``, ``values``) times ``[u, u']`` gives every sleeper's pad then
-        support force; ``sleepers``, ``monitor`` (the monitor sleeper's index)."""
-        loads = self._loads
-        return {"indptr": loads.indptr.astype(np.int64), "indices": loads.indices.astype(np.int64),
-                "values": np.asarray(loads.data, dtype=float), "sleepers": int(self._sleepers),
-                "monitor": int(self._monitor_index)}
 
     def record_loads(self) -> tuple[float, float]:
         """Update the running maxima :attr:`load_peaks` from the current state; returns the
