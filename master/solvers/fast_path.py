@@ -277,9 +277,9 @@ _COMPILED = {}
 def compiled():
     """:func:`first_iterates` from the ahead-of-time module when it is built (or can be built
     now), else numba's JIT (``.ahead_of_time`` says which)."""
-    if "first_iterates" not in _COMPILED:
+    def aot_or_jit():
         entries = AOT.entries(0, lambda name: first_iterates)
         if not entries:
             aot.materialize()  # first_iterates the dispatcher, not the deferred kernel
-        _COMPILED["first_iterates"] = entries["first_iterates"] if entries else first_iterates
-    return _COMPILED["first_iterates"]
+        return entries["first_iterates"] if entries else first_iterates
+    return AOT.remembered(_COMPILED, "first_iterates", aot_or_jit)

@@ -197,10 +197,11 @@ def compiled(kd: int):
     arguments: a call with more is compiled by CPython as ``f(*args)``, which numba cannot
     inline); the ahead-of-time module's for the built bands (``.ahead_of_time``), else the JIT's."""
     key = kd if 0 < kd <= kernels.SPECIALISED_LIMIT else 0
-    if key not in _COMPILED:
+
+    def aot_or_jit():
         entries = AOT.entries(key, lambda name: jit_compiled(key) if name == "loop" else newton)
-        _COMPILED[key] = entries["loop"] if entries else jit_compiled(key)
-    return _COMPILED[key]
+        return entries["loop"] if entries else jit_compiled(key)
+    return AOT.remembered(_COMPILED, key, aot_or_jit)
 
 
 def jit_compiled(kd: int):
@@ -213,12 +214,12 @@ def jit_compiled(kd: int):
 
 def contact_newton():
     """:func:`newton` from the ahead-of-time module when it is built, else the JIT's."""
-    if "newton" not in _COMPILED:
+    def aot_or_jit():
         entries = AOT.entries(kernels.BUILT_BANDS[0], lambda name: newton)
         if not entries:
             aot.materialize()  # newton the dispatcher, not the deferred kernel
-        _COMPILED["newton"] = entries["newton"] if entries else newton
-    return _COMPILED["newton"]
+        return entries["newton"] if entries else newton
+    return AOT.remembered(_COMPILED, "newton", aot_or_jit)
 
 
 # The loop's argument types for the ahead-of-time build (railjoint_track.aot's type language), in

@@ -285,6 +285,26 @@ def test_a_band_without_a_module_and_a_mismatching_call_run_on_the_jit(built):
     assert (contiguous == expected).all()
 
 
+def test_a_first_use_while_another_process_builds_runs_the_jit_and_the_module_next(built, tmp_path,
+                                                                                    monkeypatch):
+    """At first use, another process building the module (its lock held) makes this call run the
+    JIT without waiting; that miss is not remembered: the next call has the module's entry points.
+    (A miss remembered for the process kept the JIT in CI's pytest process.)"""
+    import fcntl
+    monkeypatch.setenv("RAILJOINT_CACHE", str(tmp_path))  # no module here, none failed
+    monkeypatch.setattr(kernels, "_COMPILED", {})
+    loaded = sys.modules.pop(kernels.AOT.module_name)
+    try:
+        kernels.AOT.path.parent.mkdir(parents=True)
+        with open(kernels.AOT.path.with_suffix(".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # "another process" building it
+            assert not kernels.compiled(4).ahead_of_time
+    finally:
+        sys.modules[kernels.AOT.module_name] = loaded  # as if that build had finished
+    assert kernels.compiled(4).ahead_of_time and kernels.compiled(4) is kernels.compiled(4)
+    assert not kernels.AOT.path.is_file()  # the lock was respected: nothing built here
+
+
 TINY = '''
 from railjoint_track import aot
 from railjoint_track.aot import njit

@@ -69,6 +69,8 @@ SWITCH = "RAILJOINT_AOT"
 #: Set in the build process: the kernels' dispatchers are made without numba's cache (pycc links
 #: each dispatcher's LLVM module into the extension; a library loaded from the cache has none).
 BUILDING = "RAILJOINT_AOT_BUILDING"
+#: What :meth:`KernelSet.build` returns when another process holds the build lock.
+BUSY = "another process is building it"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,6 +332,7 @@ class KernelSet:
         self.variants = tuple(variants)
         self.signatures, self.exports = dict(signatures), exports
         self.unremembered = tuple(unremembered)
+        self._busy = False  # set by load: the last build attempt found another process building
 
     @functools.cached_property
     def digest(self) -> str:
@@ -364,10 +367,24 @@ class KernelSet:
             path = self.path
             if not path.is_file() and build and _can_build_here() \
                     and not path.with_suffix(".failed").exists():
-                self.build(wait=False)
+                self._busy = self.build(wait=False) == BUSY
             if path.is_file():
                 module = _import_extension(self.module_name, path)
         return module
+
+    def remembered(self, memo: dict, key, compute):
+        """``memo``'s value for ``key``, ``compute()`` (the module's entry points, else the JIT's)
+        the first time: once per key and module path (``$RAILJOINT_CACHE`` may change within a
+        process), except when the module was missing because another process was building it
+        (the JIT's this time, the module's at the next call)."""
+        slot = (key, self.path)
+        if slot not in memo:
+            self._busy = False
+            value = compute()
+            if self._busy:
+                return value
+            memo[slot] = value
+        return memo[slot]
 
     def entries(self, variant: int, fallback) -> dict | None:
         """``{name: guarded AOT function}`` of one variant, or None when the module or the variant
@@ -395,7 +412,7 @@ class KernelSet:
         path.parent.mkdir(parents=True, exist_ok=True)
         with _Lock(path.with_suffix(".lock"), wait) as locked:
             if not locked:
-                return "another process is building it"
+                return BUSY
             if path.is_file():
                 return None
             reason = self._build_in_subprocess(path)

@@ -504,10 +504,11 @@ def compiled(kd: int) -> Kernels:
     :data:`BUILT_BANDS` when it is built (or can be built now), else numba's JIT; memoized per
     process (and compiled once per machine: the caches)."""
     key = kd if 0 < kd <= SPECIALISED_LIMIT else 0
-    if key not in _COMPILED:
+
+    def aot_or_jit():
         entries = AOT.entries(key, lambda name: getattr(jit_compiled(key), name))
-        _COMPILED[key] = Kernels(key, True, **entries) if entries else jit_compiled(key)
-    return _COMPILED[key]
+        return Kernels(key, True, **entries) if entries else jit_compiled(key)
+    return AOT.remembered(_COMPILED, key, aot_or_jit)
 
 
 def jit_compiled(kd: int) -> Kernels:
