@@ -5,8 +5,8 @@ the force-free response, the commit with cached response rows, and the fused FMU
 over the DOFs and, in the fused step (``track_step``), the wheels' geometry (which element each
 wheel is on, its shape functions, its local compliance) and the load recording.
 The step they compute is the track model's average-acceleration Newmark step (see
-:mod:`railjoint_track.track`): with ``K_eff = K + 2/h C + 4/h^2 M = V^T D^2 V`` (V unit upper
-triangular, banded),
+:mod:`railjoint_track.track`): with ``K_eff = K + 2/h C + 4/h^2 M = P^T V^T D^2 V P`` (V unit
+upper triangular, banded, P the order of :func:`factorize`),
 
     u_free = K_eff^-1 [M (4/h^2 u0 + 4/h v0 + a0) + C (2/h u0 + v0)]        (free response)
     u1 = u_free + sum_r w_r R_r,   R_r = K_eff^-1 e_{d_r}                   (commit)
@@ -22,17 +22,19 @@ step size):
 - M and C as their nonzero diagonals, ``diagonals[q, i] = A[i, i + offsets[q]]`` (the product
   runs one vectorizable pass per diagonal and skips the band's empty ones: 12 of 18 on the
   default two-layer track, 18 of 42 on the three-layer one);
-- the factor as ``forward[i, r - 1] = V[i - r, i]`` and ``backward[i, r - 1] = V[i, i + r]``
-  (n, kd), r = 1..kd, zero outside the matrix, and ``pivots = 1 / D^2``.
+- the factor of K_eff from both ends (:func:`factorize`: the top half downward, the bottom
+  half upward, coupled through one kd x kd block), as ``forward`` (n + kd, kd), ``backward``
+  (n, kd) and ``pivots = 1 / D^2`` (n,).
 
 One implementation of each kernel serves every band.  The sweeps (the solve's two triangular
-passes, latency-bound) are inlined into entry points that :func:`compiled` makes per factor
-half-bandwidth kd with kd a compile-time constant (LLVM unrolls the short loops): 4 (two layers,
-either beam), ``2 elements_per_bay + 2`` (three layers with ballast shear coupling: 10 at the
-default mesh), and whatever a pad width makes, up to :data:`SPECIALISED_LIMIT`; wider bands get
-the same code with kd read from the arrays (about 2x slower: measured 7.5 against 3.4 us for
-the default two-layer solve).  The sweeps carry the two nearest unknowns in registers, so the
-row-to-row dependency costs one fused multiply-add, not a store-to-load round trip.
+passes) are latency-bound: each row waits for the one before.  Factored from both ends, a sweep
+runs the two halves as two independent chains in one loop, and each chain carries its four
+nearest unknowns in registers, so that a row costs about half a fused multiply-add's latency.
+They are inlined into entry points that :func:`compiled` makes per factor half-bandwidth kd
+with kd a compile-time constant (LLVM unrolls the short loops): 4 (two layers, either beam),
+``2 elements_per_bay + 2`` (three layers with ballast shear coupling: 10 at the default mesh),
+and whatever a pad width makes, up to :data:`SPECIALISED_LIMIT`; wider bands get the same code
+with kd read from the arrays (about 2x slower).  ``python bench/solve.py`` times them.
 
 Compiled two ways from this one source:
 
@@ -98,13 +100,78 @@ def history_operator(mass: np.ndarray, damping: np.ndarray):
 
 def factorize(upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(forward, backward, pivots)`` of a symmetric positive definite band matrix given in
-    LAPACK upper band storage: ``A = U^T U`` (LAPACK ``dpbtrf``), ``U = D V``.
+    LAPACK upper band storage, factored from both ends (a twisted factorization).
 
-    Raises ``numpy.linalg.LinAlgError`` if the matrix is not positive definite.
+    The top block, rows ``0..m-1`` (``m = split(n, kd)``), is factored downward and the bottom
+    block, rows ``m..n-1``, upward from row n - 1: the Cholesky factor ``R = D V`` (LAPACK
+    ``dpbtrf`` on each block) of ``P A P^T``, P the order ``0, ..., m-1, n-1, ..., m``, so that a
+    solve runs two independent sweeps side by side.  The blocks couple only through the kd x kd
+    block ``W = R11^-T B^T`` between the top block's last kd rows and the bottom block's rows
+    ``m..m+kd-1`` (by original number: the last ones it factors, going upward; B: A's entries
+    between them); the bottom block is factored with ``W^T W`` taken from that corner (the
+    Schur complement).  Cholesky under a symmetric permutation: as stable as the one-sided
+    factor (its backward error bound does not depend on the order).
+
+    Storage, by original row: ``forward[i, r - 1]`` multiplies ``x[i - r]`` in the top block and
+    ``x[i + r]`` in the bottom one (V's entries above the diagonal of row i's column),
+    ``backward[i, r - 1]`` multiplies ``x[i + r]`` in the top block and ``x[i - r]`` in the
+    bottom one (V's row i), zero outside the block; ``pivots = 1 / D^2``; ``forward[n + s, c]``
+    (kd rows more) the coupling between rows ``m - kd + s`` and ``m + c``, ``(D1^-1 W)[s, kd -
+    1 - c]`` (W's columns are in the reversed order).  Below 3 kd rows (or kd = 0), m = n: one
+    block, one sweep each way.
+
+    Raises ``numpy.linalg.LinAlgError`` if the matrix is not positive definite, naming the row
+    where its factorization failed.
     """
+    kd, n = upper.shape[0] - 1, upper.shape[1]
+    m = split.py_func(n, kd)  # plain Python: no numba here
+    forward, backward, pivots = np.zeros((n + kd, kd)), np.zeros((n, kd)), np.zeros(n)
+    top = _cholesky(upper[:, :m], lambda info: info - 1)
+    forward[:m], backward[:m], pivots[:m], diagonal = _unit_factor(top)
+    if m == n:
+        return forward, backward, pivots
+    rows = n - m
+    # the bottom block in reverse order (row p = original row n - 1 - p), upper band storage:
+    # reversed[kd - d, q] = A[n - 1 - q, n - 1 - q + d]
+    reversed_block = np.zeros((kd + 1, rows))
+    for d in range(kd + 1):
+        q = np.arange(d, rows)
+        reversed_block[kd - d, d:] = upper[kd - d, n - 1 - q + d]
+    # W = R11^-T B^T on the top block's last kd rows (R11^-T keeps B^T's zero rows zero), its
+    # columns the reversed block's last kd rows (original rows m + kd - 1 - c)
+    coupling = np.zeros((kd, kd))
+    for s in range(kd):
+        for c in range(kd):
+            i, j = m - kd + s, m + kd - 1 - c
+            if j - i <= kd:
+                coupling[s, c] = upper[kd + i - j, j]
+    tail = np.zeros((kd, kd))  # R11[m - kd:, m - kd:]
+    for a in range(kd):
+        tail[a, a:] = top[kd - np.arange(kd - a), m - kd + np.arange(a, kd)]
+    w, info = lapack.dtrtrs(tail, coupling, lower=0, trans=1)
+    if info != 0:  # R11's diagonal is positive: cannot happen with a factor dpbtrf accepted
+        raise np.linalg.LinAlgError(f"band matrix: singular coupling block (dtrtrs info {info})")
+    schur = w.T @ w
+    for a in range(kd):
+        for b in range(a, kd):
+            reversed_block[kd + a - b, rows - kd + b] -= schur[a, b]
+    f2, b2, p2, _ = _unit_factor(_cholesky(reversed_block, lambda info: n - info))
+    forward[m:n], backward[m:n], pivots[m:n] = f2[::-1], b2[::-1], p2[::-1]
+    forward[n:] = (w / diagonal[m - kd:m, None])[:, ::-1]
+    return forward, backward, pivots
+
+
+def _cholesky(upper: np.ndarray, row_of) -> np.ndarray:
+    """LAPACK ``dpbtrf`` of one block; ``row_of(info)``: the matrix row where it failed."""
     factor, info = lapack.dpbtrf(upper)
     if info != 0:
-        raise np.linalg.LinAlgError(f"band matrix not positive definite (leading minor {info})")
+        raise np.linalg.LinAlgError(f"band matrix not positive definite (at row {row_of(info)})")
+    return factor
+
+
+def _unit_factor(factor: np.ndarray):
+    """``(forward, backward, pivots, diagonal)`` of a ``dpbtrf`` factor ``U = D V``:
+    ``forward[i, r - 1] = V[i - r, i]``, ``backward[i, r - 1] = V[i, i + r]``, ``1 / D^2``, D."""
     kd, n = factor.shape[0] - 1, factor.shape[1]
     diagonal = factor[kd]
     forward, backward = np.zeros((n, kd)), np.zeros((n, kd))
@@ -112,7 +179,7 @@ def factorize(upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         above = factor[kd - r, r:] / diagonal[:n - r]  # V[i, i + r], i = 0..n-r-1
         backward[:n - r, r - 1] = above
         forward[r:, r - 1] = above
-    return forward, backward, 1.0 / diagonal**2
+    return forward, backward, 1.0 / diagonal**2, diagonal
 
 
 # ---------------------------------------------------------------------------------------------
@@ -120,73 +187,116 @@ def factorize(upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # half-bandwidths ``kd`` (factor) and ``k`` (mass and damping) are arguments, so that an entry
 # point passing constants gets loops of constant length.
 
+@njit(inline="always")
+def split(n, kd):
+    """The rows of the factor's top block (:func:`factorize`): ``(n - kd) // 2``, or n (one
+    block) below 3 kd rows and for kd = 0."""
+    m = (n - kd) // 2
+    return m if m >= kd and kd > 0 else n
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _row_down(coef, x, i, total, near, kd, guard, low):
+    """``total - sum_r coef[i, r - 1] x[i - r]``, r = 1..kd: the four nearest from registers,
+    ``near = (x[i - 1], ..., x[i - 4])`` (zeros where they fall below ``low``: the caller starts
+    a chain with zeros), so that the row-to-row dependency is one fused multiply-add, not a
+    store-to-load round trip; the farther ones (kd > 4) from x, over ``i - r >= low`` only when
+    ``guard``.  Returns the total and the next row's ``near``."""
+    for r in range(kd, 4, -1):
+        if not guard or i - r >= low:
+            total -= coef[i, r - 1] * x[i - r]
+    if kd >= 4:
+        total -= coef[i, 3] * near[3]
+    if kd >= 3:
+        total -= coef[i, 2] * near[2]
+    if kd >= 2:
+        total -= coef[i, 1] * near[1]
+    if kd >= 1:
+        total -= coef[i, 0] * near[0]
+    return total, (total, near[0], near[1], near[2])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _row_up(coef, x, i, total, near, kd, guard, limit):
+    """:func:`_row_down` the other way: the terms ``x[i + r]``, ``near = (x[i + 1], ...,
+    x[i + 4])`` (zeros from ``limit``), the farther ones over ``i + r < limit`` when ``guard``."""
+    for r in range(kd, 4, -1):
+        if not guard or i + r < limit:
+            total -= coef[i, r - 1] * x[i + r]
+    if kd >= 4:
+        total -= coef[i, 3] * near[3]
+    if kd >= 3:
+        total -= coef[i, 2] * near[2]
+    if kd >= 2:
+        total -= coef[i, 1] * near[1]
+    if kd >= 1:
+        total -= coef[i, 0] * near[0]
+    return total, (total, near[0], near[1], near[2])
+
+
 @njit(inline="always", fastmath=FASTMATH)
 def forward_sweep(forward, x, kd):
-    """``x <- V^-T x`` in place (``V^T`` unit lower triangular, ``forward[i, r - 1] = V[i-r, i]``).
-
-    Row i: ``x_i -= sum_r V[i-r, i] x_{i-r}``, the far terms first (they do not wait for the
-    previous rows) and the two nearest from registers.
-    """
-    n = forward.shape[0]
-    near1 = near2 = 0.0  # x[i - 1], x[i - 2] (zero before the start)
-    head = min(kd, n)
-    for i in range(head):  # rows whose band reaches before the start
-        total = x[i]
-        for r in range(kd, 2, -1):
-            if i >= r:
-                total -= forward[i, r - 1] * x[i - r]
-        if kd >= 2:
-            total -= forward[i, 1] * near2
-        if kd >= 1:
-            total -= forward[i, 0] * near1
-        near2, near1 = near1, total
-        x[i] = total
-    for i in range(head, n):
-        total = x[i]
-        for r in range(kd, 2, -1):
-            total -= forward[i, r - 1] * x[i - r]
-        if kd >= 2:
-            total -= forward[i, 1] * near2
-        if kd >= 1:
-            total -= forward[i, 0] * near1
-        near2, near1 = near1, total
-        x[i] = total
+    """``x <- V^-T x`` in place (the factor of :func:`factorize`): the top block downward and
+    the bottom block upward in one loop, two independent dependency chains; then the bottom
+    block's last rows (n - 1 - m down to m, kd or kd + 1 of them), the last kd of which (rows
+    m + kd - 1 down to m) take the coupling to the top block's last kd unknowns."""
+    n = forward.shape[0] - forward.shape[1]  # the coupling's kd rows follow the n rows
+    m = split(n, kd)
+    top = bottom = (0.0, 0.0, 0.0, 0.0)
+    if m == n:
+        for i in range(n):
+            x[i], top = _row_down(forward, x, i, x[i], top, kd, i < kd, 0)
+        return
+    for t in range(kd):  # the blocks' first rows: their bands reach out of the block
+        j = n - 1 - t
+        x[t], top = _row_down(forward, x, t, x[t], top, kd, True, 0)
+        x[j], bottom = _row_up(forward, x, j, x[j], bottom, kd, True, n)
+    for t in range(kd, m):
+        j = n - 1 - t
+        x[t], top = _row_down(forward, x, t, x[t], top, kd, False, 0)
+        x[j], bottom = _row_up(forward, x, j, x[j], bottom, kd, False, n)
+    for j in range(n - 1 - m, m - 1, -1):
+        total = x[j]
+        if j < m + kd:  # coupled to the top block's last kd rows
+            for s in range(kd):
+                total -= forward[n + s, j - m] * x[m - kd + s]
+        x[j], bottom = _row_up(forward, x, j, total, bottom, kd, False, n)
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def backward_sweep(backward, pivots, x, kd):
-    """``x <- V^-1 (pivots * x)`` in place (``backward[i, r - 1] = V[i, i + r]``)."""
+def backward_sweep(forward, backward, pivots, x, kd):
+    """``x <- V^-1 (pivots * x)`` in place: the bottom block's rows m..m+kd-1 first, then the
+    top block upward (its last kd rows take the coupling to those) and the bottom block's
+    other rows downward in one loop."""
     n = backward.shape[0]
-    near1 = near2 = 0.0  # x[i + 1], x[i + 2]
-    tail = max(n - kd, 0)
-    for i in range(n - 1, tail - 1, -1):  # rows whose band reaches past the end
+    m = split(n, kd)
+    top = bottom = (0.0, 0.0, 0.0, 0.0)
+    if m == n:
+        for i in range(n - 1, -1, -1):
+            x[i], top = _row_up(backward, x, i, x[i] * pivots[i], top, kd, i + kd >= n, n)
+        return
+    for j in range(m, m + kd):
+        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, True, m)
+    for t in range(kd):
+        i, j = m - 1 - t, m + kd + t
         total = x[i] * pivots[i]
-        for r in range(kd, 2, -1):
-            if i + r < n:
-                total -= backward[i, r - 1] * x[i + r]
-        if kd >= 2:
-            total -= backward[i, 1] * near2
-        if kd >= 1:
-            total -= backward[i, 0] * near1
-        near2, near1 = near1, total
-        x[i] = total
-    for i in range(tail - 1, -1, -1):
-        total = x[i] * pivots[i]
-        for r in range(kd, 2, -1):
-            total -= backward[i, r - 1] * x[i + r]
-        if kd >= 2:
-            total -= backward[i, 1] * near2
-        if kd >= 1:
-            total -= backward[i, 0] * near1
-        near2, near1 = near1, total
-        x[i] = total
+        for c in range(kd):
+            total -= forward[n + kd - 1 - t, c] * x[m + c]
+        x[i], top = _row_up(backward, x, i, total, top, kd, True, m)
+        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
+    for t in range(kd, m):
+        i, j = m - 1 - t, m + kd + t
+        x[i], top = _row_up(backward, x, i, x[i] * pivots[i], top, kd, False, m)
+        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
+    for j in range(2 * m + kd, n):
+        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
 
 
 @njit(inline="always", fastmath=FASTMATH)
 def solve(forward, backward, pivots, x, kd):
     """``x <- A^-1 x`` in place with the factor of :func:`factorize`."""
     forward_sweep(forward, x, kd)
-    backward_sweep(backward, pivots, x, kd)
+    backward_sweep(forward, backward, pivots, x, kd)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -478,7 +588,7 @@ class Kernels:
       ``state`` float64 (3, n), ``h`` float64, ``fresh`` and ``record`` bool, ``inputs``
       float64 (2, m) (positions [m], forces [N]), ``peaks`` float64 (4,), and ``arrays`` the
       tuple (kept by ``TrackModel._step_arrays``) of ``diagonals`` f8 (q, n), ``offsets`` i8
-      (q,), ``sources`` i8 (q,), ``forward`` f8 (n, kd), ``backward`` f8 (n, kd), ``pivots``
+      (q,), ``sources`` i8 (q,), ``forward`` f8 (n + kd, kd), ``backward`` f8 (n, kd), ``pivots``
       f8 (n,), ``free`` f8 (n,), ``history`` f8 (2, n + 2k), ``rows`` f8 (4m, n),
       ``elements`` i8 (m,) (the cached rows' elements, -1: none), ``element_dofs`` i8 (E, 4),
       ``mesh`` f8 (4,), ``nodes`` f8 (E + 1,), ``table`` f8 (E, 3) (:func:`wheel_geometry`),

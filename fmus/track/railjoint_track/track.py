@@ -95,7 +95,8 @@ integration is Newmark average acceleration
     K_eff u1 = f1 + M (4/h^2 u0 + 4/h v0 + a0) + C (2/h u0 + v0)
     a1 = 4/h^2 (u1 - u0) - 4/h v0 - a0,      v1 = v0 + h/2 (a0 + a1)
 
-``K_eff`` is Cholesky-factorized once per step size (LAPACK ``dpbtrf``).  The step is affine in
+``K_eff`` is Cholesky-factorized once per step size (LAPACK ``dpbtrf``, from both ends:
+:func:`railjoint_track.kernels.factorize`).  The step is affine in
 the wheel forces, which the model exploits: the force-free part costs one banded product and one
 banded solve, the forced part a few cached rows of ``K_eff^-1`` (refreshed when a wheel enters
 another element), and the update with given forces is ``u1 = u_free + sum_r w_r R_r`` (the rows
@@ -1028,7 +1029,7 @@ class TrackModel:
 
     def _prepare(self, h: float) -> None:
         """Per step size: factorize ``K_eff`` (:func:`railjoint_track.kernels.factorize`: LAPACK
-        ``dpbtrf``, kept as ``V^T D^2 V`` with V unit upper triangular for the compiled sweeps)."""
+        ``dpbtrf`` from both ends, kept as unit triangular factors for the compiled sweeps)."""
         k_eff = self._stiffness + 2.0 / h * self._damping + 4.0 / h**2 * self._mass
         try:
             self._factor = kernels.factorize(k_eff)

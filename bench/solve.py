@@ -1,0 +1,73 @@
+"""Time the compiled banded solve ``x <- K_eff^-1 x`` of the built-in tracks (railjoint_track.kernels).
+
+For the default two-layer track (half-bandwidth 4), the three-layer one (10) and the default
+matrix on the generic entry point (kd read from the arrays), at the default step: the
+factorization (numpy/LAPACK, once per step size) and one solve on the ahead-of-time module's
+entry point when it is built (else numba's JIT), best of ``--repeat`` loops of ``--calls``
+calls in this process, the copy of the right-hand side that each call needs subtracted.  The
+solve's error against LAPACK's ``solveh_banded`` is printed beside it.
+
+Run from the repository root: ``.venv/bin/python bench/solve.py [--calls 20000] [--repeat 5]``.
+"""
+import argparse
+import time
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from railjoint import scenario
+from railjoint_track import kernels
+from railjoint_track.track import TrackModel, TrackParameters
+
+
+def effective_stiffness(params: TrackParameters, h: float) -> np.ndarray:
+    """K + 2/h C + 4/h^2 M of the track, LAPACK upper band storage."""
+    model = TrackModel(params)
+    return model._stiffness + 2.0 / h * model._damping + 4.0 / h**2 * model._mass
+
+
+def best_time(function, calls: int, repeat: int) -> float:
+    """Best mean time per call [s] of ``repeat`` loops of ``calls`` calls."""
+    best = np.inf
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for _ in range(calls):
+            function()
+        best = min(best, (time.perf_counter() - start) / calls)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=20000)
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    h = scenario.load_scenario()["simulation"]["step"]
+    cases = [("two-layer", TrackParameters(), None), ("three-layer", TrackParameters(layers=3), None),
+             ("two-layer, generic entry point", TrackParameters(), 0)]
+    print("| track | DOFs | half-bandwidth | entry point | factorize [ms] | solve [us] | error vs LAPACK |")
+    print("| --- | ---: | ---: | --- | ---: | ---: | ---: |")
+    for name, params, band in cases:
+        k_eff = effective_stiffness(params, h)
+        start = time.perf_counter()
+        factor = kernels.factorize(k_eff)
+        factorize_ms = 1e3 * (time.perf_counter() - start)
+        kd, n = k_eff.shape[0] - 1, k_eff.shape[1]
+        entry = kernels.compiled(kd if band is None else band)
+        rhs = np.random.default_rng(0).standard_normal(n)
+        x = rhs.copy()
+        entry.solve(*factor, x)
+        error = np.abs(x - solveh_banded(k_eff, rhs)).max() / np.abs(x).max()
+        copy = best_time(lambda: x.__setitem__(slice(None), rhs), args.calls, args.repeat)
+
+        def call():
+            x[:] = rhs
+            entry.solve(*factor, x)
+        solve = best_time(call, args.calls, args.repeat) - copy
+        kind = "ahead of time" if entry.ahead_of_time else "JIT"
+        print(f"| {name} | {n} | {kd} | {kind}{'' if band is None else ', generic'} | "
+              f"{factorize_ms:.2f} | {1e6 * solve:.2f} | {error:.1e} |")
+
+
+if __name__ == "__main__":
+    main()
