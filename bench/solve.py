@@ -1,15 +1,16 @@
 """Time the compiled banded solve ``x <- K_eff^-1 x`` of the built-in tracks (railjoint_track.kernels).
 
-For the default two-layer track (half-bandwidth 4), the three-layer one (10) and the default
-matrix on the generic entry point (kd read from the arrays), at the default step: the
-factorization (numpy/LAPACK, once per step size) and one solve on the ahead-of-time module's
-entry point when it is built (else numba's JIT), best of ``--repeat`` loops of ``--calls``
-calls in this process, the copy of the right-hand side that each call needs subtracted.  The
-solve's error against LAPACK's ``solveh_banded`` is printed beside it.
+For the default scenario's two-layer track (half-bandwidth 4), the same as a three-layer one
+(10), and that at 8 elements per bay (18: the generic entry point, kd read from the arrays), at
+the default step: the factorization (numpy/LAPACK, once per step size) and one solve on the
+ahead-of-time module's entry point when it is built (else numba's JIT), best of ``--repeat``
+loops of ``--calls`` calls in this process, the copy of the right-hand side that each call
+needs subtracted.  The solve's error against LAPACK's ``solveh_banded`` is printed beside it.
 
 Run from the repository root: ``.venv/bin/python bench/solve.py [--calls 20000] [--repeat 5]``.
 """
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -42,18 +43,22 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=20000)
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
-    h = scenario.load_scenario()["simulation"]["step"]
-    cases = [("two-layer", TrackParameters(), None), ("three-layer", TrackParameters(layers=3), None),
-             ("two-layer, generic entry point", TrackParameters(), 0)]
+    default = scenario.load()
+    h = default["simulation"]["step"]
+    two_layer = scenario.track_parameters(default)
+    three_layer = dataclasses.replace(two_layer, layers=3)
+    fine = dataclasses.replace(three_layer, elements_per_bay=8)  # beyond the specialised bands
+    cases = [("two-layer", two_layer), ("three-layer", three_layer),
+             ("three-layer, 8 elements per bay", fine)]
     print("| track | DOFs | half-bandwidth | entry point | factorize [ms] | solve [us] | error vs LAPACK |")
     print("| --- | ---: | ---: | --- | ---: | ---: | ---: |")
-    for name, params, band in cases:
+    for name, params in cases:
         k_eff = effective_stiffness(params, h)
         start = time.perf_counter()
         factor = kernels.factorize(k_eff)
         factorize_ms = 1e3 * (time.perf_counter() - start)
         kd, n = k_eff.shape[0] - 1, k_eff.shape[1]
-        entry = kernels.compiled(kd if band is None else band)
+        entry = kernels.compiled(kd)
         rhs = np.random.default_rng(0).standard_normal(n)
         x = rhs.copy()
         entry.solve(*factor, x)
@@ -64,8 +69,8 @@ def main() -> None:
             x[:] = rhs
             entry.solve(*factor, x)
         solve = best_time(call, args.calls, args.repeat) - copy
-        kind = "ahead of time" if entry.ahead_of_time else "JIT"
-        print(f"| {name} | {n} | {kd} | {kind}{'' if band is None else ', generic'} | "
+        kind = ("ahead of time" if entry.ahead_of_time else "JIT") + ("" if entry.bandwidth else ", generic")
+        print(f"| {name} | {n} | {kd} | {kind} | "
               f"{factorize_ms:.2f} | {1e6 * solve:.2f} | {error:.1e} |")
 
 

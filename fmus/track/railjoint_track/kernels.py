@@ -30,11 +30,12 @@ One implementation of each kernel serves every band.  The sweeps (the solve's tw
 passes) are latency-bound: each row waits for the one before.  Factored from both ends, a sweep
 runs the two halves as two independent chains in one loop, and each chain carries its four
 nearest unknowns in registers, so that a row costs about half a fused multiply-add's latency.
-They are inlined into entry points that :func:`compiled` makes per factor half-bandwidth kd
-with kd a compile-time constant (LLVM unrolls the short loops): 4 (two layers, either beam),
-``2 elements_per_bay + 2`` (three layers with ballast shear coupling: 10 at the default mesh),
-and whatever a pad width makes, up to :data:`SPECIALISED_LIMIT`; wider bands get the same code
-with kd read from the arrays (about 2x slower).  ``python bench/solve.py`` times them.
+The entry points that :func:`compiled` makes per factor half-bandwidth kd pass kd as a
+compile-time constant, so that numba compiles the sweeps once for each kd with the rows' short
+loops unrolled: 4 (two layers, either beam), ``2 elements_per_bay + 2`` (three layers with
+ballast shear coupling: 10 at the default mesh), and whatever a pad width makes, up to
+:data:`SPECIALISED_LIMIT`; wider bands get the same code with kd read from the arrays.
+``python bench/solve.py`` times them.
 
 Compiled two ways from this one source:
 
@@ -183,9 +184,10 @@ def _unit_factor(factor: np.ndarray):
 
 
 # ---------------------------------------------------------------------------------------------
-# Kernel bodies, inlined (numba IR) into the compiled entry points of :func:`compiled`: the
-# half-bandwidths ``kd`` (factor) and ``k`` (mass and damping) are arguments, so that an entry
-# point passing constants gets loops of constant length.
+# Kernel bodies, inlined (numba IR) into the compiled entry points of :func:`compiled` (the
+# sweeps: compiled once per kd and called, their rows inlined): the half-bandwidths ``kd``
+# (factor) and ``k`` (mass and damping) are arguments, so that an entry point passing constants
+# gets loops of constant length.
 
 @njit(inline="always")
 def split(n, kd):
@@ -195,7 +197,7 @@ def split(n, kd):
     return m if m >= kd and kd > 0 else n
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(inline="always", fastmath=FASTMATH)
 def _row_down(coef, x, i, total, near, kd, guard, low):
     """``total - sum_r coef[i, r - 1] x[i - r]``, r = 1..kd: the four nearest from registers,
     ``near = (x[i - 1], ..., x[i - 4])`` (zeros where they fall below ``low``: the caller starts
@@ -216,7 +218,7 @@ def _row_down(coef, x, i, total, near, kd, guard, low):
     return total, (total, near[0], near[1], near[2])
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(inline="always", fastmath=FASTMATH)
 def _row_up(coef, x, i, total, near, kd, guard, limit):
     """:func:`_row_down` the other way: the terms ``x[i + r]``, ``near = (x[i + 1], ...,
     x[i + 4])`` (zeros from ``limit``), the farther ones over ``i + r < limit`` when ``guard``."""
@@ -234,7 +236,7 @@ def _row_up(coef, x, i, total, near, kd, guard, limit):
     return total, (total, near[0], near[1], near[2])
 
 
-@njit(inline="always", fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def forward_sweep(forward, x, kd):
     """``x <- V^-T x`` in place (the factor of :func:`factorize`): the top block downward and
     the bottom block upward in one loop, two independent dependency chains; then the bottom
@@ -263,7 +265,7 @@ def forward_sweep(forward, x, kd):
         x[j], bottom = _row_up(forward, x, j, total, bottom, kd, False, n)
 
 
-@njit(inline="always", fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def backward_sweep(forward, backward, pivots, x, kd):
     """``x <- V^-1 (pivots * x)`` in place: the bottom block's rows m..m+kd-1 first, then the
     top block upward (its last kd rows take the coupling to those) and the bottom block's
