@@ -374,17 +374,19 @@ class KernelSet:
 
     def remembered(self, memo: dict, key, compute):
         """``memo``'s value for ``key``, ``compute()`` (the module's entry points, else the JIT's)
-        the first time: once per key and module path (``$RAILJOINT_CACHE`` may change within a
-        process), except when the module was missing because another process was building it
-        (the JIT's this time, the module's at the next call)."""
-        slot = (key, self.path)
-        if slot not in memo:
-            self._busy = False
-            value = compute()
-            if self._busy:
-                return value
-            memo[slot] = value
-        return memo[slot]
+        the first time.  The module's stand for the process (it is loaded once, by its
+        digest); the JIT's only while the kernel cache stays the same (``$RAILJOINT_CACHE`` may
+        change within a process), and not at all when the module was missing because another
+        process was building it (the module's at the next call)."""
+        value, root = memo.get(key, (None, None))
+        if value is not None and (root is None or root == kernel_cache.cache_root()):
+            return value
+        self._busy = False
+        value = compute()
+        if not self._busy:
+            ahead_of_time = getattr(value, "ahead_of_time", False)
+            memo[key] = (value, None if ahead_of_time else kernel_cache.cache_root())
+        return value
 
     def entries(self, variant: int, fallback) -> dict | None:
         """``{name: guarded AOT function}`` of one variant, or None when the module or the variant

@@ -198,33 +198,16 @@ def split(n, kd):
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _row_down(coef, x, i, total, near, kd, guard, low):
-    """``total - sum_r coef[i, r - 1] x[i - r]``, r = 1..kd: the four nearest from registers,
-    ``near = (x[i - 1], ..., x[i - 4])`` (zeros where they fall below ``low``: the caller starts
-    a chain with zeros), so that the row-to-row dependency is one fused multiply-add, not a
-    store-to-load round trip; the farther ones (kd > 4) from x, over ``i - r >= low`` only when
+def _row(coef, x, i, total, near, kd, guard, step, low, limit):
+    """``total - sum_r coef[i, r - 1] x[i + step r]``, r = 1..kd, a sweep's row going down
+    (``step = -1``) or up (``+1``): the four nearest from registers, ``near = (x[i + step],
+    ..., x[i + 4 step])`` (zeros outside ``low..limit-1``: the caller starts a chain with
+    zeros), so that the row-to-row dependency is one fused multiply-add, not a store-to-load
+    round trip; the farther ones (kd > 4) from x, only those inside ``low..limit-1`` when
     ``guard``.  Returns the total and the next row's ``near``."""
     for r in range(kd, 4, -1):
-        if not guard or i - r >= low:
-            total -= coef[i, r - 1] * x[i - r]
-    if kd >= 4:
-        total -= coef[i, 3] * near[3]
-    if kd >= 3:
-        total -= coef[i, 2] * near[2]
-    if kd >= 2:
-        total -= coef[i, 1] * near[1]
-    if kd >= 1:
-        total -= coef[i, 0] * near[0]
-    return total, (total, near[0], near[1], near[2])
-
-
-@njit(inline="always", fastmath=FASTMATH)
-def _row_up(coef, x, i, total, near, kd, guard, limit):
-    """:func:`_row_down` the other way: the terms ``x[i + r]``, ``near = (x[i + 1], ...,
-    x[i + 4])`` (zeros from ``limit``), the farther ones over ``i + r < limit`` when ``guard``."""
-    for r in range(kd, 4, -1):
-        if not guard or i + r < limit:
-            total -= coef[i, r - 1] * x[i + r]
+        if not guard or low <= i + step * r < limit:
+            total -= coef[i, r - 1] * x[i + step * r]
     if kd >= 4:
         total -= coef[i, 3] * near[3]
     if kd >= 3:
@@ -247,22 +230,22 @@ def forward_sweep(forward, x, kd):
     top = bottom = (0.0, 0.0, 0.0, 0.0)
     if m == n:
         for i in range(n):
-            x[i], top = _row_down(forward, x, i, x[i], top, kd, i < kd, 0)
+            x[i], top = _row(forward, x, i, x[i], top, kd, i < kd, -1, 0, n)
         return
     for t in range(kd):  # the blocks' first rows: their bands reach out of the block
         j = n - 1 - t
-        x[t], top = _row_down(forward, x, t, x[t], top, kd, True, 0)
-        x[j], bottom = _row_up(forward, x, j, x[j], bottom, kd, True, n)
+        x[t], top = _row(forward, x, t, x[t], top, kd, True, -1, 0, n)
+        x[j], bottom = _row(forward, x, j, x[j], bottom, kd, True, 1, 0, n)
     for t in range(kd, m):
         j = n - 1 - t
-        x[t], top = _row_down(forward, x, t, x[t], top, kd, False, 0)
-        x[j], bottom = _row_up(forward, x, j, x[j], bottom, kd, False, n)
+        x[t], top = _row(forward, x, t, x[t], top, kd, False, -1, 0, n)
+        x[j], bottom = _row(forward, x, j, x[j], bottom, kd, False, 1, 0, n)
     for j in range(n - 1 - m, m - 1, -1):
         total = x[j]
         if j < m + kd:  # coupled to the top block's last kd rows
             for s in range(kd):
                 total -= forward[n + s, j - m] * x[m - kd + s]
-        x[j], bottom = _row_up(forward, x, j, total, bottom, kd, False, n)
+        x[j], bottom = _row(forward, x, j, total, bottom, kd, False, 1, 0, n)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -275,23 +258,23 @@ def backward_sweep(forward, backward, pivots, x, kd):
     top = bottom = (0.0, 0.0, 0.0, 0.0)
     if m == n:
         for i in range(n - 1, -1, -1):
-            x[i], top = _row_up(backward, x, i, x[i] * pivots[i], top, kd, i + kd >= n, n)
+            x[i], top = _row(backward, x, i, x[i] * pivots[i], top, kd, i + kd >= n, 1, 0, n)
         return
     for j in range(m, m + kd):
-        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, True, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, True, -1, m, n)
     for t in range(kd):
         i, j = m - 1 - t, m + kd + t
         total = x[i] * pivots[i]
         for c in range(kd):
             total -= forward[n + kd - 1 - t, c] * x[m + c]
-        x[i], top = _row_up(backward, x, i, total, top, kd, True, m)
-        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
+        x[i], top = _row(backward, x, i, total, top, kd, True, 1, 0, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
     for t in range(kd, m):
         i, j = m - 1 - t, m + kd + t
-        x[i], top = _row_up(backward, x, i, x[i] * pivots[i], top, kd, False, m)
-        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
+        x[i], top = _row(backward, x, i, x[i] * pivots[i], top, kd, False, 1, 0, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
     for j in range(2 * m + kd, n):
-        x[j], bottom = _row_down(backward, x, j, x[j] * pivots[j], bottom, kd, False, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
 
 
 @njit(inline="always", fastmath=FASTMATH)
