@@ -14,7 +14,7 @@ LAYERS = [
     {"parameters", "results.peaks", "schedule"},
     {"scenario", "formulas", "steplimits"},
     {"results.run", "verify.receptance"},
-    {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling", "solvers.fast_path",
+    {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling",
      "tools.build", "tools.hosts", "solvers.monolithic_loop", "results.figure"},
     {"solvers.cosim", "solvers.monolithic", "results.summary"},
     {"simulation"},

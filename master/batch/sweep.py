@@ -445,12 +445,12 @@ def warm_kernels(cases) -> None:
     before workers start: spawned workers would otherwise all compile at once on an empty cache
     (seconds each).  The cache is keyed by the kernels' source, so the track FMUs' copies use
     what the installed package compiles here.  One small track step per distinct track of a
-    co-simulated case (and the co-simulation's compiled first iterates), and one two-step
+    co-simulated case, and one two-step
     monolithic run per distinct track of a monolithic case; never raises (a bad case fails in
     its own row)."""
     from railjoint_track.track import TrackModel
 
-    from ..solvers import fast_path, monolithic
+    from ..solvers import monolithic
 
     done = set()
     for s in cases:
@@ -468,7 +468,6 @@ def warm_kernels(cases) -> None:
                 short["simulation"]["duration"] = 2 * s["simulation"]["step"]
                 monolithic.run(short)
             else:
-                fast_path.warm()  # the iterative coupling's compiled first iterates
                 track = TrackModel(params)
                 x = 0.5 * params.length
                 track.set_static((x, x - 1.8), (1e5, 1e5))

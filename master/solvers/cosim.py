@@ -22,9 +22,7 @@ the track the wheel positions at ``t_k``.  The force arrives ``2h`` after its st
 later than in the explicit scheme, which makes P1 come out high (README, "Other FMI tools",
 gives the measured numbers).  For comparing with such tools, not for results.
 
-The schemes are objects with ``step(n, h)`` and ``advance`` in :mod:`railjoint.solvers.coupling`;
-with pythonfmu FMUs the iterative scheme runs the steps that converge at their first iterate in
-a compiled loop on the FMI C functions (:mod:`railjoint.solvers.fast_path`), bit-identical.
+The schemes are objects with ``step(n, h)`` and ``advance`` in :mod:`railjoint.solvers.coupling`.
 
 Initialization puts the coupled system in static equilibrium under gravity at t = 0: the track
 deflects under the static wheel loads ``P0`` (from the vehicle FMU), the wheels sit

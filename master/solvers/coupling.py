@@ -4,8 +4,7 @@ Each scheme advances the :class:`~railjoint.solvers.cosim.CoupledFmus` over macr
 (``[t, t + h]``; ``n`` steps taken before it) and returns the end time, the contact forces there
 and the number of coupling iterations it took; ``advance(start, stop, h, data, iterations,
 shift)`` runs steps ``start .. stop - 1``, step ``n`` from ``t = (n + shift) h``, and records one
-row per step (:meth:`Scheme.advance`; the iterative scheme runs the steps that converge at their
-first iterate compiled, :mod:`railjoint.solvers.fast_path`).  ``shift`` is 0 for a run in one
+row per step (:meth:`Scheme.advance`).  ``shift`` is 0 for a run in one
 step size; after a coarse approach (:mod:`railjoint.schedule`) it puts the fine steps' times on
 their grid.
 
@@ -19,7 +18,6 @@ import numpy as np
 from ..errors import ContractError, CouplingError
 from ..helpers import predict_force
 from .acceleration import accelerator
-from .fast_path import FirstIterates
 
 
 class Scheme:
@@ -72,12 +70,7 @@ class Jacobi(Scheme):
 
 
 class Iterative(Scheme):
-    """Fixed-point iteration on the end-of-step contact forces with state rollback.
-
-    With three pythonfmu FMUs (:meth:`FirstIterates.bind`) :meth:`advance` runs the steps that
-    converge at their first iterate compiled and finishes the others here (:meth:`finish`); the
-    two do the same FMI calls with the same values (``tests/solvers/test_fast_path.py``).
-    """
+    """Fixed-point iteration on the end-of-step contact forces with state rollback."""
 
     def __init__(self, system, first_forces, simulation: dict, p0: float):
         for slave in (system.vehicle, system.track):
@@ -90,7 +83,6 @@ class Iterative(Scheme):
         self.acceleration = accelerator(simulation["acceleration"])
         #: the last three accepted forces (rows, newest last; columns: wheels)
         self.accepted = np.array([tuple(first_forces)] * 3, dtype=float)
-        self.fast = FirstIterates.bind(system)
         self.simulation = simulation
         self.phase_start = 0  # the macro step the current step size started at
 
@@ -103,21 +95,6 @@ class Iterative(Scheme):
         self.phase_start = n
         if n:
             self.acceleration = accelerator(self.simulation["acceleration"])
-
-    def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
-        """Steps ``start .. stop - 1`` as :meth:`Scheme.advance`; with the fast path, each step
-        that needs a second iterate (returned with its saved states and first iterate) is
-        finished by :meth:`finish`, and the compiled loop resumes after it."""
-        if self.fast is None:
-            return super().advance(start, stop, h, data, iterations, shift)
-        n = start
-        while n < stop:
-            n, pending = self.fast.run(n, stop, h, self.tolerance, self.accepted, data, iterations,
-                                       shift, self.phase_start)
-            if pending is not None:
-                time, forces, iterations[n] = self.finish(n, (n + shift) * h, h, *pending)
-                data[n + 1] = self.system.row(time, forces)
-                n += 1
 
     def step(self, n: int, t: float, h: float):
         """Macro step ``n`` over ``[t, t + h]``: save both states, predict, the first iterate,

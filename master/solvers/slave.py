@@ -173,14 +173,6 @@ class Slave:
          self.set_real) = functions
         self._python_library = library
 
-    def fmi_function_addresses(self, names) -> tuple[int, ...] | None:
-        """The addresses of the named FMI functions in the PyDLL handle of a pythonfmu FMU (for
-        compiled callers, :mod:`railjoint.solvers.fast_path`, that hold the GIL as PyDLL does);
-        None for any other FMU."""
-        if self._python_library is None:
-            return None
-        return tuple(ctypes.cast(getattr(self._python_library, name), c_void_p).value for name in names)
-
     def check(self, status: int, function: str) -> None:
         """Raise :class:`SlaveError` for a status worse than fmi2Warning; fatal from fmi2Error on."""
         if status > fmi2Warning:

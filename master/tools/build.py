@@ -96,12 +96,11 @@ def build_fmus(out_dir) -> dict[str, Path]:
 
 
 def kernel_sets() -> list:
-    """The kernel sets compiled ahead of time: the track's entry points, the monolithic loop and
-    the co-simulation's compiled first iterates."""
+    """The kernel sets compiled ahead of time: the track's entry points and the monolithic loop."""
     from railjoint_track import kernels
 
-    from ..solvers import fast_path, monolithic_loop
-    return [kernels.AOT, monolithic_loop.AOT, fast_path.AOT]
+    from ..solvers import monolithic_loop
+    return [kernels.AOT, monolithic_loop.AOT]
 
 
 def ensure_kernels(force: bool = False) -> dict:
