@@ -441,37 +441,32 @@ def _execute(todo: dict, invalid: set, fmus, workers: int, scheduler, series: bo
 
 
 def warm_kernels(cases) -> None:
-    """Compile (or load from the kernel cache) the numba kernels the cases need, in this process,
-    before workers start: spawned workers would otherwise all compile at once on an empty cache
-    (seconds each).  The cache is keyed by the kernels' source, so the track FMUs' copies use
-    what the installed package compiles here.  One small track step per distinct track of a
-    co-simulated case, and one two-step
-    monolithic run per distinct track of a monolithic case; never raises (a bad case fails in
-    its own row)."""
+    """Compile (or load from numba's cache) the kernels the cases need, in this process, before
+    workers start: spawned workers would otherwise all compile at once on an empty cache.  One
+    compiled version serves every track (the kernels take the band from their arrays) and the
+    track FMUs' copies (:mod:`railjoint_track.jit_cache`): one small track step for the
+    co-simulated cases, one two-step monolithic run for the monolithic ones.  Never raises (a
+    bad case fails in its own row)."""
     from railjoint_track.track import TrackModel
 
     from ..solvers import monolithic
 
     done = set()
     for s in cases:
+        solver = s["simulation"]["solver"]
+        if solver in done or (solver == "cosim" and s["track"].get("fmu")):
+            continue
         try:
-            params = scenario.track_parameters(s)
-            solver = s["simulation"]["solver"]
-            # what sets the band the kernels are specialised to (the beam does not)
-            key = (solver, params.layers, params.elements_per_bay, params.pad_width,
-                   params.ballast_shear_stiffness == 0.0 == params.ballast_shear_damping)
-            if key in done or (solver == "cosim" and s["track"].get("fmu")):
-                continue
-            done.add(key)
             if solver == "monolithic":
                 short = json.loads(json.dumps(s))
                 short["simulation"]["duration"] = 2 * s["simulation"]["step"]
                 monolithic.run(short)
             else:
-                track = TrackModel(params)
-                x = 0.5 * params.length
+                track = TrackModel(scenario.track_parameters(s))
+                x = 0.5 * track.params.length
                 track.set_static((x, x - 1.8), (1e5, 1e5))
                 track.step(s["simulation"]["step"], (x, x - 1.8), (1e5, 1e5))
+            done.add(solver)
         except Exception:  # noqa: BLE001 - the case reports its own failure
             continue
 

@@ -28,7 +28,9 @@ The scenario keys ``simulation.coupling``, ``tolerance``, ``max_iterations`` and
 ``acceleration`` belong to the co-simulation and are ignored here; ``RunResult.iterations``
 holds the Newton iterations per step.
 """
+import inspect
 import time as clock
+from pathlib import Path
 
 import numpy as np
 
@@ -36,10 +38,9 @@ from railjoint_contact.hertz import hertz_compression, hertz_force
 from railjoint_track.track import TrackModel, check_track_parameters
 from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameters, static_wheel_load
 
-from . import monolithic_loop
 from .. import schedule
 from ..errors import ContactSolveError
-from ..helpers import progress_bar, tick
+from ..helpers import predict_force, progress_bar, tick
 from ..results.run import COLUMNS, FORCES, RunResult
 from .contract import rail_profile
 from ..scenario import track_parameters
@@ -53,6 +54,16 @@ MAX_NEWTON_ITERATIONS = 50
 MAX_HALVINGS = 40
 
 
+def compiled_loop():
+    """:mod:`railjoint.solvers.monolithic_loop`, imported from its content-keyed copy (numba's
+    cache of the loop shared by every process; the digest also over the track kernels and the
+    predictor, which numba compiles into the loop)."""
+    from railjoint_track import jit_cache, kernels
+    return jit_cache.load(f"{__package__}.monolithic_loop", Path(__file__).with_name("monolithic_loop.py"),
+                          (Path(kernels.__file__).read_text(), inspect.getsource(predict_force)),
+                          what="the monolithic solver's loop", seconds=20)
+
+
 def hertz_newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance,
                  max_iterations=MAX_NEWTON_ITERATIONS):
     """Solve ``F_i = H(c_i - (A F)_i)``, ``H(d) = (d inv_g)^(3/2)`` (0 for ``d <= 0``), from ``(f1, f2)``.
@@ -64,8 +75,8 @@ def hertz_newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance,
     halved (at most ``MAX_HALVINGS`` times, then taken as it is).  Raises
     :class:`ContactSolveError` after ``max_iterations``.
     """
-    f1, f2, k, update, norm = monolithic_loop.contact_newton()(c1, c2, a11, a12, a21, a22, f1, f2, inv_g,
-                                                               tolerance, max_iterations, MAX_HALVINGS)
+    f1, f2, k, update, norm = compiled_loop().newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance,
+                                                     max_iterations, MAX_HALVINGS)
     if k < 0:
         raise ContactSolveError(
             f"Newton on the contact forces did not converge in {max_iterations} iterations "
@@ -136,7 +147,7 @@ def _integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, b
     """The time loop from ``start_time`` [s] in steps of h, compiled
     (:func:`railjoint.solvers.monolithic_loop.integrate`): per step, the affine responses, Newton
     on F, commit, one output row; ``profile`` the :class:`~railjoint_contact.geometry.RailProfile`."""
-    monolithic_loop.integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile,
+    compiled_loop().integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile,
                               bar, MAX_NEWTON_ITERATIONS, MAX_HALVINGS, WHEEL_DOFS,
                               ContactSolveError, start=start_time)
 

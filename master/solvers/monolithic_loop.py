@@ -4,35 +4,30 @@ Per step, exactly the operations :mod:`railjoint.solvers.monolithic` describes: 
 force-free response and, for the wheels' elements, cached rows of ``K_eff^-1``
 (:mod:`railjoint_track.kernels`); the vehicle's free end-of-step state from its one affine
 product (:class:`railjoint_vehicle.newmark.NewmarkAffine`); the compressions ``c - A F`` with
-the joint irregularity (:func:`railjoint_contact.hertz.joint_irregularity`, compiled from its
-source); the predictor; Newton on the Hertz equations (:func:`newton`); the commit to both
-models and one output row.  The wheels' elements, shape functions and local compliance
-``c(xi)`` (added once to each wheel's own compliance and rail displacement) and the load
-recording are the track FMU's own compiled pieces (:func:`railjoint_track.kernels.wheel_geometry`,
+the joint irregularity (precomputed per step); the predictor; Newton on the Hertz equations
+(:func:`newton`); the commit to both models and one output row.  The wheels' elements, shape
+functions and local compliance ``c(xi)`` and the load recording are the track FMU's own
+compiled pieces (:func:`railjoint_track.kernels.wheel_geometry`,
 :func:`railjoint_track.kernels.record_loads`): one implementation of each.
 
 The loop runs in chunks of steps (so a progress bar moves and Ctrl-C is seen); what carries
 from one step to the next (forces of the last three steps, the elements of the cached rows)
-lives in arrays the caller keeps.
-
-Compiled ahead of time for the track's :data:`railjoint_track.kernels.BUILT_BANDS` (:data:`AOT`,
-with :data:`LOOP_SIGNATURE`; :mod:`railjoint_track.aot`), else by numba's JIT (``njit`` is
-:func:`railjoint_track.aot.njit`: numba is imported only then).
+lives in arrays the caller keeps.  :mod:`railjoint.solvers.monolithic` imports this module from
+its content-keyed copy (:func:`railjoint_track.jit_cache.load`, the digest over this file, the
+track kernels and :func:`predict_force`'s source, all compiled into the cached loop).
 """
 import math
 
+import numba
 import numpy as np
 
-from railjoint_track import aot, kernel_cache, kernels
-from railjoint_track.aot import njit
+from railjoint_track import kernels
 
-from .. import helpers
+from ..helpers import predict_force
 
-#: Compiled code of these files is inlined into this module's cached kernels (kernel_cache).
-KERNEL_SOURCES = (kernels.__file__, kernel_cache.__file__, helpers.__file__)
-
+njit = numba.njit
 FASTMATH = kernels.FASTMATH
-_predict = njit(helpers.predict_force)
+_predict = njit(predict_force)
 
 #: Status codes of the loop: all steps done, or Newton failed at the step returned with it.
 DONE, NEWTON_FAILED = 0, 1
@@ -86,10 +81,14 @@ def newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance, max_iterations,
     return f1, f2, -1, update, norm
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
-          operator, factor, rows, elements, geometry, points, loads, carry, work, data,
-          iterations, kd):
+@njit(cache=True, fastmath=FASTMATH)
+def loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
+         operator, factor, rows, elements, geometry, points, loads, carry, work, data,
+         iterations):
+    """Steps ``first..last-1`` (rows ``first + 1..last`` of ``data``) from the state in the
+    arrays (as :func:`integrate` packs them); returns ``(status, step)``: :data:`DONE` and
+    ``last``, or :data:`NEWTON_FAILED` and the step where Newton did not converge (its last
+    update and residual norm in ``carry[6:8]``)."""
     diagonals, offsets, sources = operator
     forward, backward, pivots = factor
     element_dofs, mesh, nodes, table = geometry
@@ -122,7 +121,7 @@ def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
                 vector[element_dofs[e1 if r < 4 else e2, r % 4]] = 1.0
         for r in range(9):
             if r == 8 or (r < 4 and refresh1) or (4 <= r < 8 and refresh2):
-                kernels.solve(forward, backward, pivots, rows[r], kd)
+                kernels.solve(forward, backward, pivots, rows[r])
         elements[0], elements[1] = e1, e2
         d1, d2 = element_dofs[e1], element_dofs[e2]
         zr1_free = zr2_free = t11 = t12 = t21 = t22 = 0.0
@@ -186,72 +185,6 @@ def _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
     return DONE, last
 
 
-_COMPILED, _JIT = {}, {}
-
-
-def compiled(kd: int):
-    """The loop compiled for the track factor's half-bandwidth kd (as :func:`kernels.compiled`):
-    ``loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
-    operator, factor, rows, elements, geometry, points, loads, carry, work, data, iterations) ->
-    (status, step)`` (positional), the tuples as :func:`integrate` packs them (at most 30
-    arguments: a call with more is compiled by CPython as ``f(*args)``, which numba cannot
-    inline); the ahead-of-time module's for the built bands (``.ahead_of_time``), else the JIT's."""
-    key = kd if 0 < kd <= kernels.SPECIALISED_LIMIT else 0
-
-    def aot_or_jit():
-        entries = AOT.entries(key, lambda name: jit_compiled(key) if name == "loop" else newton)
-        return entries["loop"] if entries else jit_compiled(key)
-    return AOT.remembered(_COMPILED, key, aot_or_jit)
-
-
-def jit_compiled(kd: int):
-    """:func:`compiled` on numba's JIT only (imports numba)."""
-    key = kd if 0 < kd <= kernels.SPECIALISED_LIMIT else 0
-    if key not in _JIT:
-        _JIT[key] = _specialise(key)
-    return _JIT[key]
-
-
-def contact_newton():
-    """:func:`newton` from the ahead-of-time module when it is built, else the JIT's."""
-    def aot_or_jit():
-        entries = AOT.entries(kernels.BUILT_BANDS[0], lambda name: newton)
-        if not entries:
-            aot.materialize()  # newton the dispatcher, not the deferred kernel
-        return entries["newton"] if entries else newton
-    return AOT.remembered(_COMPILED, "newton", aot_or_jit)
-
-
-# The loop's argument types for the ahead-of-time build (railjoint_track.aot's type language), in
-# the order of compiled()'s docstring: what integrate() passes.  A call that does not match runs
-# on the JIT (with a warning); keep these in step with integrate and _loop.
-_M, _V, _I, _F8, _I8 = "f8[:, ::1]", "f8[::1]", "i8[::1]", "f8", "i8"
-LOOP_SIGNATURE = (
-    (_I8, _I8, _M, _M, _V, _M, _V, _M, _M,      # first, last, motion .. history
-     (_M, _I, _I),                              # operator: diagonals, offsets, sources
-     (_M, _M, _V),                              # factor: forward, backward, pivots
-     _M, _I,                                    # rows, elements
-     ("i8[:, ::1]", _V, _V, _M),                # geometry: element dofs, mesh, nodes, table
-     (_I, _V, _I8, _I),                         # points: monitor dofs, shape, sleeper, wheel dofs
-     (_I, _I, _V, _I, _V, _V),                  # loads: CSR, [sleepers, monitor], its loads, peaks
-     _V, _V, _M, "i4[::1]"),                    # carry, work, data, iterations
-    (_I8, _I8))                                 # (status, step)
-NEWTON_SIGNATURE = ((_F8,) * 10 + (_I8, _I8), (_F8, _F8, _I8, _F8, _F8))
-
-
-def _specialise(KD):
-    aot.materialize()  # the loop calls dispatchers, not deferred kernels
-    @njit(cache=True, fastmath=FASTMATH)
-    def loop(first, last, motion, profile, newton_settings, affine, vehicle, track, history,
-             operator, factor, rows, elements, geometry, points, loads, carry, work, data,
-             iterations):
-        kd = KD if KD else factor[0].shape[1]  # (not inside the call: numba's bytecode reader)
-        return _loop(first, last, motion, profile, newton_settings, affine, vehicle, track,
-                     history, operator, factor, rows, elements, geometry, points, loads, carry,
-                     work, data, iterations, kd)
-    return loop
-
-
 def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, bar,
               max_iterations, max_halvings, wheel_dofs, error=RuntimeError, chunk=5000,
               start=0.0) -> None:
@@ -305,7 +238,7 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
         loads=(*kernel["loads"], track.load_peaks),
         carry=np.array([data[0, 3], data[0, 4], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
         work=np.empty(8 + affine.shape[0] + n), data=data, iterations=iterations)
-    loop, arguments = compiled(track.bandwidth), tuple(arrays.values())  # in the loop's order
+    arguments = tuple(arrays.values())  # in the loop's order
     try:
         for first in range(0, steps, chunk):
             last = min(first + chunk, steps)
@@ -319,9 +252,3 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
             bar.update(last - first)
     finally:
         track.state_id = next(track_module._state_ids)  # the track's cached responses are stale
-
-
-#: The loop and :func:`newton` compiled ahead of time for the built bands (railjoint_track.aot).
-AOT = aot.KernelSet("loop", __name__, [__file__, *KERNEL_SOURCES], kernels.BUILT_BANDS,
-                    {"loop": LOOP_SIGNATURE, "newton": NEWTON_SIGNATURE},
-                    lambda kd: {"loop": _specialise(kd), "newton": newton}, unremembered=("loop",))

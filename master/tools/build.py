@@ -16,11 +16,9 @@ pythonfmu:
   or per output a dict ``{output: (input, ...)}``, outputs not in it depending on none (the
   track: ``zr_j`` on ``x_j`` and ``F_j`` through the local deflection, ``vr_j`` on ``x_j``).
 
-The compiled kernels (the track's and the monolithic loop's, :mod:`railjoint_track.aot`) are
-built here too, into the kernel cache (:func:`ensure_kernels`): not into the FMUs, which stay
-source-only archives that any machine can run; the track FMUs' copy of ``railjoint_track`` finds
-the modules by the same content key (its files are the same), in any host, and runs numba's JIT
-when they are not there (another machine, a cache without them).
+The FMUs carry no compiled code: the track kernels compile (numba) at their first use on a
+machine, into the kernel cache (:mod:`railjoint_track.jit_cache`) that the installed package and
+every FMU's copy share.
 """
 import hashlib
 import importlib
@@ -80,36 +78,16 @@ def source_hash() -> str:
 
 
 def default_cache() -> Path:
-    root = os.environ.get("RAILJOINT_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "railjoint")
-    return Path(root) / "fmus"
+    """``<RAILJOINT_CACHE>/fmus`` (:func:`railjoint_track.jit_cache.cache_root`)."""
+    from railjoint_track.jit_cache import cache_root
+    return cache_root() / "fmus"
 
 
 def build_fmus(out_dir) -> dict[str, Path]:
-    """Build every FMU of :data:`FMUS` into ``out_dir``, and the compiled kernels into the kernel
-    cache (retrying a build that failed before); returns ``{name: path}``."""
+    """Build every FMU of :data:`FMUS` into ``out_dir``; returns ``{name: path}``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    built = {name: build_fmu(name, out_dir) for name in FMUS}
-    ensure_kernels(force=True)
-    return built
-
-
-def kernel_sets() -> list:
-    """The kernel sets compiled ahead of time: the track's entry points and the monolithic loop."""
-    from railjoint_track import kernels
-
-    from ..solvers import monolithic_loop
-    return [kernels.AOT, monolithic_loop.AOT]
-
-
-def ensure_kernels(force: bool = False) -> dict:
-    """Build the compiled kernel modules that are missing (:func:`railjoint_track.aot.ensure`,
-    the sets in parallel: about 30 s on the 2-core machine, once per source version); ``{set:
-    None or why it is not built}``.  A failed build says so in one line on stderr and is not
-    retried, except with ``force`` (``railjoint build-fmus``)."""
-    from railjoint_track import aot
-    return aot.ensure(kernel_sets(), force=force)
+    return {name: build_fmu(name, out_dir) for name in FMUS}
 
 
 def build_fmu(name: str, out_dir: Path) -> Path:
@@ -199,17 +177,14 @@ def _add_units(root: ElementTree.Element, units: dict[str, str]) -> None:
 
 def ensure_fmus(cache_dir=None) -> dict[str, Path]:
     """FMUs for the current sources (``{name: path}``): from the cache, or built into it when
-    missing or stale; and the compiled kernels (:func:`ensure_kernels`)."""
+    missing or stale."""
     folder = Path(cache_dir or default_cache()) / source_hash()
     paths = fmu_paths(folder)
     broken = [name for name, path in paths.items() if not readable_fmu(path)]
     if not broken:
-        ensure_kernels()
         return paths
     if folder.is_dir():  # a cache entry damaged after it was built
-        repaired = _rebuild(folder, broken)
-        ensure_kernels()
-        return repaired
+        return _rebuild(folder, broken)
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix="building_", dir=folder.parent))
     try:

@@ -34,9 +34,9 @@ def python_step(model, positions, forces):
     diagonals, offsets, sources, _ = model._operator
     if fresh:
         model._free_key = (model.state_id, H, model.contact)
-    model._kernels.fmu_step(model.state, H, fresh, diagonals, offsets, sources, *model._factor,
-                            model._free, model._history, model._rows, model._weights,
-                            model._point_dofs, model._point_weights, model._outputs)
+    kernels.fmu_step(model.state, H, fresh, diagonals, offsets, sources, *model._factor,
+                     model._free, model._history, model._rows, model._weights,
+                     model._point_dofs, model._point_weights, model._outputs)
     model.state_id += 10**9  # a fresh id (not one the fused model may hand out)
     out = model._outputs.copy()
     for j, force in enumerate(forces):

@@ -5,6 +5,7 @@ to about 1e-15 relative to the solution's largest entry; 1e-12 leaves room for t
 number and still fails a wrong index (which is off by O(1)).  Products and updates are a few
 roundings: 1e-14.
 """
+import json
 import os
 import shutil
 import subprocess
@@ -17,19 +18,19 @@ import pytest
 from scipy.linalg import solveh_banded
 
 import railjoint_track
-from railjoint_track import kernel_cache, kernels
+from railjoint_track import jit_cache, kernels
 from railjoint_track.track import TrackModel, TrackParameters
 
 #: half-bandwidths: two-layer (4), three-layer at 1 and 4 elements per bay (4, 10), a pad width
-#: (7), one past the specialised limit (generic code), and 1 and 2 (the register edge cases)
-BANDS = (1, 2, 4, 7, 10, kernels.SPECIALISED_LIMIT + 3)
+#: (7), wider (19), the edge cases 0 (diagonal), 1 and 2
+BANDS = (0, 1, 2, 4, 7, 10, 19)
 H = 2e-5
 
 
 def random_band(n, kd, rng, spd=True):
     """LAPACK upper band storage of a random symmetric (positive definite) band matrix."""
     dense = np.zeros((n, n))
-    for d in range(kd + 1):
+    for d in range(min(kd, n - 1) + 1):
         values = rng.standard_normal(n - d)
         dense += np.diag(values, d) + (np.diag(values, -d) if d else 0.0)
     if spd:
@@ -51,79 +52,34 @@ def relative(a, b):
 
 @pytest.mark.parametrize("kd", BANDS)
 def test_solve_matches_lapack(kd):
+    """Against LAPACK's banded solve on sizes below, at and above the band (n <= kd included)."""
     rng = np.random.default_rng(kd)
-    ab, dense = random_band(60, kd, rng)
-    forward, backward, pivots = kernels.factorize(ab)
-    b = rng.standard_normal(60)
-    x = b.copy()
-    kernels.compiled(kd).solve(forward, backward, pivots, x)
-    assert relative(x, solveh_banded(ab, b)) < 1e-12
-    assert relative(dense @ x, b) < 1e-12
-    generic = b.copy()
-    kernels.compiled(0).solve(forward, backward, pivots, generic)
-    assert relative(generic, x) < 1e-15  # one code, the bandwidth a constant or not
-
-
-@pytest.mark.parametrize("kd", sorted({*BANDS, 3, 5, 13}))
-def test_the_two_sided_factor_solves_every_size(kd):
-    """The factor from both ends (kernels.factorize) on every size about its limits: one block
-    below 3 kd rows, the split m = (n - kd) // 2 with the bottom block one row longer or not,
-    the coupling corner at its smallest.  Against LAPACK's one-sided solve: 1e-12 relative (a
-    well-conditioned random matrix; both orders of elimination are backward stable), and the
-    residual; the generic entry point (kd read from the arrays) equal to round-off.  kd = 3 uses
-    three of the four register terms, kd = 5 the first far term.  The blocks' sizes are what the
-    sweeps assume."""
-    rng = np.random.default_rng(kd + 300)
-    for n in sorted({kd + 1, 2 * kd, 3 * kd - 1, 3 * kd, 3 * kd + 1, 3 * kd + 2, 4 * kd + 3, 61}):
+    for n in sorted({1, max(kd, 1), kd + 1, 2 * kd + 1, 60}):
         ab, dense = random_band(n, kd, rng)
         forward, backward, pivots = kernels.factorize(ab)
-        m = kernels.split.py_func(n, kd)
-        assert forward.shape == (n + kd, kd) and backward.shape == (n, kd) and pivots.shape == (n,)
-        assert m == (n if n < 3 * kd else (n - kd) // 2) and (m == n or n - m - kd >= m >= kd)
         b = rng.standard_normal(n)
         x = b.copy()
-        kernels.compiled(kd).solve(forward, backward, pivots, x)
-        assert relative(x, solveh_banded(ab, b)) < 1e-12, n
+        kernels.solve(forward, backward, pivots, x)
+        expected = solveh_banded(ab, b) if n > kd else np.linalg.solve(dense, b)
+        assert relative(x, expected) < 1e-12, n
         assert relative(dense @ x, b) < 1e-12, n
-        generic = b.copy()
-        kernels.compiled(0).solve(forward, backward, pivots, generic)
-        assert relative(generic, x) < 1e-15, n
 
 
-@pytest.mark.parametrize("kd, n", [(3, 20), (3, 21), (5, 40)])  # n - 2m = kd + 1, kd, kd
-def test_the_two_sided_factor_is_the_cholesky_factor_of_the_reordered_matrix(kd, n):
-    """``P A P^T = V^T D^2 V`` rebuilt from the stored arrays (P: rows 0..m-1, then n-1 down to
-    m): the top block's and the reversed bottom block's unit factors and the coupling block."""
+def test_the_factor_rebuilds_the_matrix():
+    """``A = V^T D^2 V`` from the stored arrays: ``backward`` holds V's rows, ``forward`` its
+    columns (the rows of V^T), ``pivots = 1 / D^2``."""
+    kd, n = 3, 20
     ab, dense = random_band(n, kd, np.random.default_rng(7))
     forward, backward, pivots = kernels.factorize(ab)
-    m = kernels.split.py_func(n, kd)
-    order = list(range(m)) + list(range(n - 1, m - 1, -1))
-    v = np.eye(n)  # V in the reordered numbering
-    position = {row: p for p, row in enumerate(order)}
-    for row in range(n):
-        for r in range(1, kd + 1):
-            if row < m and row + r < m:
-                v[position[row], position[row + r]] = backward[row, r - 1]
-            if row >= m and row - r >= m:
-                v[position[row], position[row - r]] = backward[row, r - 1]
-    for s in range(kd):
-        for c in range(kd):
-            v[position[m - kd + s], position[m + c]] = forward[n + s, c]
-    assert np.allclose(np.triu(v), v)  # unit upper triangular in that order
-    reordered = dense[np.ix_(order, order)]
-    assert relative(v.T @ np.diag(1.0 / pivots[order]) @ v, reordered) < 1e-14
-    for row in range(n):  # forward holds the same entries by column
-        for r in range(1, kd + 1):
-            if row < m and row - r >= 0:
-                assert forward[row, r - 1] == v[position[row - r], position[row]]
-            if row >= m and row + r < n:
-                assert forward[row, r - 1] == v[position[row + r], position[row]]
+    v = np.eye(n)
+    for r in range(1, kd + 1):
+        v[np.arange(n - r), np.arange(r, n)] = backward[:n - r, r - 1]
+        assert (forward[r:, r - 1] == backward[:n - r, r - 1]).all()
+    assert relative(v.T @ np.diag(1.0 / pivots) @ v, dense) < 1e-14
 
 
-@pytest.mark.parametrize("row", [5, 7, 8, 10, 15])  # top block, its coupling rows, bottom block
+@pytest.mark.parametrize("row", [0, 5, 19])
 def test_factorize_refuses_an_indefinite_matrix_and_names_the_row(row):
-    """n = 20, kd = 3: top block rows 0..7 (5..7 coupled), bottom block 8..19 (8..10 coupled,
-    where the Schur update comes in)."""
     ab, _ = random_band(20, 3, np.random.default_rng(0))
     ab[-1, row] = -1e3
     with pytest.raises(np.linalg.LinAlgError, match=f"not positive definite \\(at row {row}\\)"):
@@ -137,7 +93,7 @@ def test_inverse_rows_are_rows_of_the_inverse(kd):
     forward, backward, pivots = kernels.factorize(ab)
     dofs = np.array([0, 17, 39, 18])
     out = np.full((4, 40), np.nan)
-    kernels.compiled(kd).inverse_rows(forward, backward, pivots, dofs, out)
+    kernels.inverse_rows(forward, backward, pivots, dofs, out)
     assert relative(out, np.linalg.inv(dense)[dofs]) < 1e-12
 
 
@@ -178,8 +134,7 @@ def track(request):
     k_eff = stiffness + 2.0 / H * damping + 4.0 / H**2 * mass
     operator = kernels.history_operator(mass, damping)
     return dict(model=model, dense=[dense_of(a) for a in (mass, damping, k_eff)], k_eff=k_eff,
-                factor=kernels.factorize(k_eff), operator=operator,
-                kernels=kernels.compiled(model.bandwidth))
+                factor=kernels.factorize(k_eff), operator=operator)
 
 
 def test_track_free_response_matches_dense_newmark(track):
@@ -190,8 +145,7 @@ def test_track_free_response_matches_dense_newmark(track):
     expected = np.linalg.solve(K_eff, M @ (4 / H**2 * u0 + 4 / H * v0 + a0) + C @ (2 / H * u0 + v0))
     diagonals, offsets, sources, k = track["operator"]
     free, history = np.full(n, np.nan), np.zeros((2, n + 2 * k))
-    track["kernels"].free_response(state, H, diagonals, offsets, sources, *track["factor"], free,
-                                   history)
+    kernels.free_response(state, H, diagonals, offsets, sources, *track["factor"], free, history)
     assert relative(free, expected) < 1e-12
     assert relative(free, solveh_banded(track["k_eff"], M @ (4 / H**2 * u0 + 4 / H * v0 + a0)
                                         + C @ (2 / H * u0 + v0))) < 1e-12
@@ -204,7 +158,7 @@ def test_commit_is_the_newmark_update(track):
     state = rng.standard_normal((3, n))
     free, rows, weights = rng.standard_normal(n), rng.standard_normal((8, n)), rng.standard_normal(8)
     u0, v0, a0 = state.copy()
-    track["kernels"].commit(state, H, free, rows, weights, np.empty(n))
+    kernels.commit(state, H, free, rows, weights, np.empty(n))
     u1 = free + weights @ rows
     a1 = 4 / H**2 * (u1 - u0) - 4 / H * v0 - a0
     np.testing.assert_allclose(state[0], u1, rtol=0, atol=1e-14 * np.abs(u1).max())
@@ -223,8 +177,8 @@ def test_point_response_and_fmu_step_agree_with_the_dense_step(track):
     wheels = [model.mesh.locate(x) for x in (0.43 * length, 0.41 * length)]
     dofs = np.concatenate([d for d, _ in wheels])
     rows = np.empty((8, n))
-    ker, factor = track["kernels"], track["factor"]
-    ker.inverse_rows(*factor, dofs, rows)
+    factor = track["factor"]
+    kernels.inverse_rows(*factor, dofs, rows)
     influence_weights = np.zeros((2, 8))
     influence_weights[0, :4], influence_weights[1, 4:] = wheels[0][1], wheels[1][1]
     point_dofs = np.concatenate([dofs, [model.mesh.sleeper_dofs[len(model.mesh.sleeper_dofs) // 2]]])
@@ -232,9 +186,9 @@ def test_point_response_and_fmu_step_agree_with_the_dense_step(track):
     point_weights[:4, 0], point_weights[4:8, 1], point_weights[8, 2] = wheels[0][1], wheels[1][1], 1.0
     diagonals, offsets, sources, k = track["operator"]
     free, history = np.empty(n), np.zeros((2, n + 2 * k))
-    ker.free_response(state, H, diagonals, offsets, sources, *factor, free, history)
+    kernels.free_response(state, H, diagonals, offsets, sources, *factor, free, history)
     points = np.empty((6, 3))
-    ker.point_response(state, free, rows, influence_weights, point_dofs, point_weights, points)
+    kernels.point_response(state, free, rows, influence_weights, point_dofs, point_weights, points)
     forces = np.array([1.2e5, 0.9e5])
     # dense: K_eff u1 = f + M (...) + C (...), f the consistent load of the two forces
     u0, v0, a0 = state
@@ -247,91 +201,120 @@ def test_point_response_and_fmu_step_agree_with_the_dense_step(track):
     assert relative(points[:3], state[:, point_dofs] @ point_weights) < 1e-15
     out = np.empty((3, 3))
     stepped = state.copy()
-    ker.fmu_step(stepped, H, True, diagonals, offsets, sources, *factor, free, history, rows,
+    kernels.fmu_step(stepped, H, True, diagonals, offsets, sources, *factor, free, history, rows,
                  forces @ influence_weights, point_dofs, point_weights, out)
     assert relative(stepped[0], u1) < 1e-12
     assert relative(out, stepped[:, point_dofs] @ point_weights) < 1e-15
     # not fresh: the cached free response is reused (poison the state's history to show it)
     again = state.copy()
     again_free = free.copy()
-    ker.fmu_step(again, H, False, diagonals, offsets, sources, *factor, again_free,
+    kernels.fmu_step(again, H, False, diagonals, offsets, sources, *factor, again_free,
                  np.zeros_like(history), rows, forces @ influence_weights, point_dofs,
                  point_weights, out)
     assert relative(again[0], u1) < 1e-12
     assert (again_free == free).all()
 
 
-def test_specialised_bands_and_the_generic_fallback():
-    assert kernels.compiled(4).bandwidth == 4 and kernels.compiled(10).bandwidth == 10
-    assert kernels.compiled(kernels.SPECIALISED_LIMIT + 1).bandwidth == 0  # generic
-    assert kernels.compiled(4) is kernels.compiled(4)
-
-
 # ---------------------------------------------------------------------------------------------
-# The content-keyed cache
+# numba's cache of the content-keyed copies (railjoint_track.jit_cache)
 
-WARM = textwrap.dedent("""
+SOLVE_ONCE = textwrap.dedent("""
     import json, sys
     sys.path.insert(0, sys.argv[1])
     import numpy as np
-    import railjoint_track.kernels as k
-    assert k.__file__.startswith(sys.argv[1]), k.__file__
-    entry = k.compiled(4)
-    ab = np.array([[0.0, 0.0, 0.0, 0.0, 1.0, 1.0], [0.0] * 6, [0.0] * 6, [0.0] * 6,
-                   [9.0, 9.0, 9.0, 9.0, 9.0, 9.0]])
-    forward, backward, pivots = k.factorize(ab)
-    x = np.ones(6)
-    entry.solve(forward, backward, pivots, x)
-    stats = entry.solve.stats
-    print(json.dumps({"hits": sum(stats.cache_hits.values()),
-                      "misses": sum(stats.cache_misses.values()),
-                      "path": entry.solve._cache.cache_path}))
+    import railjoint_track
+    from railjoint_track import kernels
+    assert railjoint_track.__file__.startswith(sys.argv[1]), railjoint_track.__file__
+    forward, backward, pivots = kernels.factorize(np.array([[0.0, 1.0, 1.0], [9.0, 9.0, 9.0]]))
+    x = np.ones(3)
+    kernels.solve(forward, backward, pivots, x)
+    stats = kernels.solve.stats
+    print(json.dumps({"file": kernels.__file__, "hits": sum(stats.cache_hits.values()),
+                      "misses": sum(stats.cache_misses.values())}))
 """)
 
 
-def run_copy(folder: Path, cache: Path) -> dict:
-    """Import a copy of railjoint_track from ``folder`` in a fresh process, solve once."""
-    import json
-    env = dict(os.environ, RAILJOINT_CACHE=str(cache), RAILJOINT_AOT="0")  # numba's JIT cache
+def run_python(code: str, *args, cache: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, RAILJOINT_CACHE=str(cache or jit_cache.cache_root()))
     env.pop("NUMBA_CACHE_DIR", None)
-    done = subprocess.run([sys.executable, "-c", WARM, str(folder)], env=env, check=True,
-                          capture_output=True, text=True, timeout=300)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], env=env, check=True,
+                          capture_output=True, text=True, timeout=600)
 
 
-def test_kernel_cache_is_shared_by_copies_in_fresh_folders(tmp_path):
-    """Like an FMU's resources, each copy of the package sits in a folder of its own: the second
-    process, from another folder, loads the first one's compiled kernel instead of compiling."""
-    package = Path(railjoint_track.__file__).parent
-    copies = []
-    for name in ("first", "second"):
-        target = tmp_path / name / "railjoint_track"
-        shutil.copytree(package, target, ignore=shutil.ignore_patterns("__pycache__"))
-        copies.append(target.parent)
-    cache = tmp_path / "cache"
-    first = run_copy(copies[0], cache)
-    second = run_copy(copies[1], cache)
-    assert first["misses"] == 1 and first["hits"] == 0
-    assert second["hits"] == 1 and second["misses"] == 0
-    assert first["path"] == second["path"]
-    assert Path(first["path"]).parent == cache / "numba"
-    assert not list(copies[1].rglob("*.nbi"))  # nothing cached next to the source
-    # a changed kernel source is a new cache folder, never a stale kernel
-    edited = copies[1] / "railjoint_track" / "kernels.py"
-    edited.write_text(edited.read_text() + "\n# edited\n")
-    third = run_copy(copies[1], cache)
-    assert third["misses"] == 1 and third["path"] != first["path"]
+def fmu_like_copy(folder: Path) -> Path:
+    """A copy of the railjoint_track package in a folder of its own (as an FMU's resources)."""
+    shutil.copytree(Path(railjoint_track.__file__).parent, folder / "railjoint_track",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    return folder
 
 
-def test_locator_claims_only_modules_that_opt_in(tmp_path):
-    from numba.core import caching
+def test_a_package_copy_in_another_folder_loads_the_kernels_from_the_cache(tmp_path):
+    """A second process, its package copy in a fresh folder, imports the same content-keyed
+    kernel source and loads the compiled solve from numba's cache (a hit, no compile, no note)."""
+    x = np.ones(3)
+    kernels.solve(*kernels.factorize(np.array([[0.0, 1.0, 1.0], [9.0, 9.0, 9.0]])), x)  # cached here
+    done = run_python(SOLVE_ONCE, fmu_like_copy(tmp_path))
+    other = json.loads(done.stdout.splitlines()[-1])
+    assert other["file"] == kernels.__file__
+    assert Path(kernels.__file__).parent.parent == jit_cache.cache_root()
+    assert (other["hits"], other["misses"]) == (1, 0)
+    assert "compiling" not in done.stderr
+    assert not list(tmp_path.rglob("*.nbi"))  # nothing cached next to the copy
 
-    def plain(x):
-        return x
-    assert kernel_cache.ContentKeyedLocator.from_function(plain, __file__) is None
-    locator = kernel_cache.ContentKeyedLocator.from_function(kernels.factorize, kernels.__file__)
-    assert locator.get_source_stamp() == kernel_cache.source_digest([kernels.__file__])
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
-    assert impl._locator_classes[0] is kernel_cache.ContentKeyedLocator
-    kernel_cache.install()  # idempotent
-    assert impl._locator_classes.count(kernel_cache.ContentKeyedLocator) == 1
+
+TINY = textwrap.dedent("""
+    import numba
+
+    @numba.njit(cache=True)
+    def twice(x):
+        return 2.0 * x
+""")
+LOAD_TINY = textwrap.dedent("""
+    import json, sys
+    from railjoint_track import jit_cache
+    module = jit_cache.load("tiny", sys.argv[1], includes=sys.argv[2:], what="tiny")
+    assert module.twice(1.5) == 3.0
+    stats = module.twice.stats
+    print(json.dumps({"file": module.__file__, "hits": sum(stats.cache_hits.values())}))
+""")
+
+
+def test_a_changed_source_or_included_source_never_loads_stale_code(tmp_path):
+    """jit_cache.load on a small kernel module: the same text from two folders shares one
+    cached compile; an edit of the module or of a source it includes is a new folder (numba
+    compiles again) and says so once."""
+    def load(folder, text, *includes):
+        folder.mkdir(exist_ok=True)
+        (folder / "tiny.py").write_text(text)
+        done = run_python(LOAD_TINY, folder / "tiny.py", *includes, cache=tmp_path / "cache")
+        return json.loads(done.stdout.splitlines()[-1]), "compiling tiny once" in done.stderr
+
+    first, said = load(tmp_path / "a", TINY)
+    assert first["hits"] == 0 and said
+    second, said = load(tmp_path / "b", TINY)
+    assert second == {"file": first["file"], "hits": 1} and not said
+    edited, said = load(tmp_path / "b", TINY + "\n# edited\n")
+    assert edited["file"] != first["file"] and edited["hits"] == 0 and said
+    included, _ = load(tmp_path / "a", TINY, "the callee's source")
+    assert included["file"] not in (first["file"], edited["file"]) and included["hits"] == 0
+
+
+FIRST_RUN = textwrap.dedent("""
+    from railjoint_track import TrackModel, TrackParameters, kernels
+    track = TrackModel(TrackParameters())
+    x = 0.5 * track.params.length
+    track.set_static((x, x - 1.8), (1e5, 1e5))
+    track.fmu_step(2e-5, (x, x - 1.8), (1e5, 1e5))
+    print(sum(kernels.track_step.stats.cache_hits.values()))
+""")
+
+
+@pytest.mark.slow
+def test_the_kernel_cache_builds_from_an_empty_folder(tmp_path):
+    """The only test that compiles the track kernels from nothing: the first process says so on
+    stderr and compiles, the next one loads them (a cache hit) and says nothing."""
+    first = run_python(FIRST_RUN, cache=tmp_path)
+    assert "railjoint: compiling the track kernels once" in first.stderr
+    assert first.stdout.split() == ["0"]
+    second = run_python(FIRST_RUN, cache=tmp_path)
+    assert second.stderr == "" and second.stdout.split() == ["1"]

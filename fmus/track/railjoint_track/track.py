@@ -95,7 +95,7 @@ integration is Newmark average acceleration
     K_eff u1 = f1 + M (4/h^2 u0 + 4/h v0 + a0) + C (2/h u0 + v0)
     a1 = 4/h^2 (u1 - u0) - 4/h v0 - a0,      v1 = v0 + h/2 (a0 + a1)
 
-``K_eff`` is Cholesky-factorized once per step size (LAPACK ``dpbtrf``, from both ends:
+``K_eff`` is Cholesky-factorized once per step size (LAPACK ``dpbtrf``:
 :func:`railjoint_track.kernels.factorize`).  The step is affine in
 the wheel forces, which the model exploits: the force-free part costs one banded product and one
 banded solve, the forced part a few cached rows of ``K_eff^-1`` (refreshed when a wheel enters
@@ -879,12 +879,10 @@ class TrackModel:
         self._mass, self._damping, self._stiffness = (self._pad(ab) for ab in bands)
         self.state = np.zeros((3, self.mesh.size))
         self.state_id = next(_state_ids)
-        # the compiled step (railjoint_track.kernels): M and C as their nonzero diagonals, the
-        # entry points specialised to the band
+        # the compiled step (railjoint_track.kernels): M and C as their nonzero diagonals
         self._operator = kernels.history_operator(self._mass, self._damping)
         self._history = np.zeros((2, self.mesh.size + 2 * self._operator[3]))
         self._free = np.empty(self.mesh.size)
-        self._kernels = kernels.compiled(self.bandwidth)
         self._step_size = None
         self._free_key = None
         self._wheels = None
@@ -1029,7 +1027,7 @@ class TrackModel:
 
     def _prepare(self, h: float) -> None:
         """Per step size: factorize ``K_eff`` (:func:`railjoint_track.kernels.factorize`: LAPACK
-        ``dpbtrf`` from both ends, kept as unit triangular factors for the compiled sweeps)."""
+        ``dpbtrf``, kept as unit triangular factors for the compiled solve)."""
         k_eff = self._stiffness + 2.0 / h * self._damping + 4.0 / h**2 * self._mass
         try:
             self._factor = kernels.factorize(k_eff)
@@ -1042,7 +1040,7 @@ class TrackModel:
             self._history = np.zeros((2, self.mesh.size + 2 * self._operator[3]))
         if self._gaps is not None:  # K_eff^-1 g(S): the closed gaps' constant load
             self._gap_response = np.array(self._gap_load, dtype=float)
-            self._kernels.solve(*self._factor, self._gap_response)
+            kernels.solve(*self._factor, self._gap_response)
         self._wheels = None  # the cached rows of K_eff^-1 depend on h and the contact set
         self._free_key = None
         self._step_arrays = None
@@ -1095,7 +1093,7 @@ class TrackModel:
             e, xi, length, phi = element_at(x)  # as mesh.locate
             if e != self._elements[j]:
                 dofs = mesh.element_dofs[e]
-                self._kernels.inverse_rows(*self._factor, dofs, self._rows[4 * j:4 * j + 4])
+                kernels.inverse_rows(*self._factor, dofs, self._rows[4 * j:4 * j + 4])
                 self._point_dofs[4 * j:4 * j + 4] = dofs
                 self._elements[j] = e
             xi2, xi3 = xi * xi, xi * xi * xi
@@ -1117,7 +1115,7 @@ class TrackModel:
         """``u_free`` of the current state (compiled), plus ``K_eff^-1 g(S)`` of the closed gaps'
         load with hanging sleepers."""
         diagonals, offsets, sources, _ = self._operator
-        self._kernels.free_response(self.state, h, diagonals, offsets, sources, *self._factor,
+        kernels.free_response(self.state, h, diagonals, offsets, sources, *self._factor,
                                     self._free, self._history)
         if self._gaps is not None:
             self._free += self._gap_response
@@ -1129,7 +1127,7 @@ class TrackModel:
             self._free_response(h)
         key = (self.state_id, h, self.contact, self._positions)
         if key != self._points_key:
-            self._kernels.point_response(self.state, self._free, self._rows,
+            kernels.point_response(self.state, self._free, self._rows,
                                          self._influence_weights, self._point_dofs,
                                          self._point_weights, self._points)
             self._points_key = key
@@ -1233,7 +1231,7 @@ class TrackModel:
             self._free_response(h)  # with the closed gaps' load: not in the fused step
         np.dot(forces, self._influence_weights, out=self._weights)
         diagonals, offsets, sources, _ = self._operator
-        self._kernels.fmu_step(self.state, h, False, diagonals, offsets, sources, *self._factor,
+        kernels.fmu_step(self.state, h, False, diagonals, offsets, sources, *self._factor,
                                self._free, self._history, self._rows, self._weights,
                                self._point_dofs, self._point_weights, self._outputs)
         self.state_id = next(_state_ids)
@@ -1264,9 +1262,9 @@ class TrackModel:
             bound[3](self.state, h, fresh, inputs, arrays, self.load_peaks, record)
         else:
             args = (self.state, h, fresh, inputs, arrays, self.load_peaks, record)
-            self._kernels.track_step(*args)  # through numba's dispatcher: compiles, checks types
+            kernels.track_step(*args)  # through numba's dispatcher: compiles, checks types
             self._bound_step = (self.state, self.load_peaks, arrays,
-                                _compiled_entry(self._kernels.track_step, args))
+                                _compiled_entry(kernels.track_step, args))
         self._positions = tuple(positions)  # the geometry arrays are of these positions now
         self.state_id = next(_state_ids)
 
