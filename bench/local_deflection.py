@@ -21,7 +21,8 @@ import numpy as np
 from railjoint import scenario
 from railjoint.solvers import monolithic
 from railjoint.results.peaks import low_pass, wheel_peaks
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 HAS_PAD_WIDTH = "pad_width" in {f.name for f in fields(TrackParameters)}
 WINDOW = 0.25  # [s] of level rail, the end of the run

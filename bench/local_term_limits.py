@@ -27,7 +27,7 @@ from railjoint.solvers import monolithic
 from railjoint_track.beam import (element_mass, element_stiffness, timoshenko_mass, timoshenko_phi,
                                   timoshenko_stiffness)
 from railjoint_track.feedback import max_feedback_gain
-from railjoint_track.track import TrackParameters
+from railjoint_track.parameters import TrackParameters
 
 
 def clamped_frequency(length: float, beam: str, parts: int = 64) -> float:

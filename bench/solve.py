@@ -1,11 +1,10 @@
 """Time the compiled banded solve ``x <- K_eff^-1 x`` of the built-in tracks (railjoint_track.kernels).
 
 For the default scenario's two-layer track (half-bandwidth 4), the same as a three-layer one
-(10), and that at 8 elements per bay (18: the generic entry point, kd read from the arrays), at
-the default step: the factorization (numpy/LAPACK, once per step size) and one solve on the
-ahead-of-time module's entry point when it is built (else numba's JIT), best of ``--repeat``
-loops of ``--calls`` calls in this process, the copy of the right-hand side that each call
-needs subtracted.  The solve's error against LAPACK's ``solveh_banded`` is printed beside it.
+(10), and that at 8 elements per bay (18), at the default step: the factorization
+(numpy/LAPACK, once per step size) and one compiled solve, best of ``--repeat`` loops of
+``--calls`` calls in this process, the copy of the right-hand side that each call needs
+subtracted.  The solve's error against LAPACK's ``solveh_banded`` is printed beside it.
 
 Run from the repository root: ``.venv/bin/python bench/solve.py [--calls 20000] [--repeat 5]``.
 """
@@ -18,7 +17,8 @@ from scipy.linalg import solveh_banded
 
 from railjoint import scenario
 from railjoint_track import kernels
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 
 def effective_stiffness(params: TrackParameters, h: float) -> np.ndarray:
@@ -47,30 +47,28 @@ def main() -> None:
     h = default["simulation"]["step"]
     two_layer = scenario.track_parameters(default)
     three_layer = dataclasses.replace(two_layer, layers=3)
-    fine = dataclasses.replace(three_layer, elements_per_bay=8)  # beyond the specialised bands
+    fine = dataclasses.replace(three_layer, elements_per_bay=8)
     cases = [("two-layer", two_layer), ("three-layer", three_layer),
              ("three-layer, 8 elements per bay", fine)]
-    print("| track | DOFs | half-bandwidth | entry point | factorize [ms] | solve [us] | error vs LAPACK |")
-    print("| --- | ---: | ---: | --- | ---: | ---: | ---: |")
+    print("| track | DOFs | half-bandwidth | factorize [ms] | solve [us] | error vs LAPACK |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for name, params in cases:
         k_eff = effective_stiffness(params, h)
         start = time.perf_counter()
         factor = kernels.factorize(k_eff)
         factorize_ms = 1e3 * (time.perf_counter() - start)
         kd, n = k_eff.shape[0] - 1, k_eff.shape[1]
-        entry = kernels.compiled(kd)
         rhs = np.random.default_rng(0).standard_normal(n)
         x = rhs.copy()
-        entry.solve(*factor, x)
+        kernels.solve(*factor, x)
         error = np.abs(x - solveh_banded(k_eff, rhs)).max() / np.abs(x).max()
         copy = best_time(lambda: x.__setitem__(slice(None), rhs), args.calls, args.repeat)
 
         def call():
             x[:] = rhs
-            entry.solve(*factor, x)
+            kernels.solve(*factor, x)
         solve = best_time(call, args.calls, args.repeat) - copy
-        kind = ("ahead of time" if entry.ahead_of_time else "JIT") + ("" if entry.bandwidth else ", generic")
-        print(f"| {name} | {n} | {kd} | {kind} | "
+        print(f"| {name} | {n} | {kd} | "
               f"{factorize_ms:.2f} | {1e6 * solve:.2f} | {error:.1e} |")
 
 

@@ -27,7 +27,8 @@ from railjoint.results import summary as results
 from railjoint.solvers import cosim, fast_path, monolithic
 from railjoint.tools import build
 from railjoint.solvers.slave import Slave
-from railjoint_track.track import TrackMesh, TrackModel
+from railjoint_track.mesh import TrackMesh
+from railjoint_track.model import TrackModel
 from railjoint_vehicle.vehicle import VehicleModel
 
 #: Grossoni et al. (2015) Table 1, running time [s] per elements per bay; only the values the

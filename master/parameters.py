@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, fields
 
 from railjoint_contact.parameters import ContactParameters, IrregularityParameters, JointParameters
-from railjoint_track.track import TrackParameters
+from railjoint_track.parameters import TrackParameters
 from railjoint_vehicle.vehicle import VehicleParameters
 
 #: Level rail [m] before the dip where ``vehicle.start_position = "auto"`` starts the leading wheel.

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from railjoint_contact.geometry import GRID_SPACING, ProfileError, read_profile
 from railjoint_contact.irregularity import harmonics
-from railjoint_track.track import TrackParameters, check_track_parameters, sleeper_overrides
+from railjoint_track.parameters import TrackParameters, check_track_parameters, sleeper_overrides
 
 from . import schedule, steplimits
 from .errors import ScenarioError

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from railjoint import parameters, scenario
-from railjoint_track.track import TrackParameters
+from railjoint_track.parameters import TrackParameters
 from railjoint_vehicle.vehicle import VehicleParameters
 
 ROOT = Path(__file__).resolve().parents[1]

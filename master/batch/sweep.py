@@ -447,7 +447,7 @@ def warm_kernels(cases) -> None:
     track FMUs' copies (:mod:`railjoint_track.jit_cache`): one small track step for the
     co-simulated cases, one two-step monolithic run for the monolithic ones.  Never raises (a
     bad case fails in its own row)."""
-    from railjoint_track.track import TrackModel
+    from railjoint_track.model import TrackModel
 
     from ..solvers import monolithic
 

@@ -7,7 +7,7 @@ those it declares, and it is refused when the scenario sets one it lacks.
 import math
 
 from railjoint_contact.geometry import RailProfile, profile_text, read_profile
-from railjoint_track.track import sleeper_text
+from railjoint_track.parameters import sleeper_text
 
 from ..errors import ContractError
 from ..scenario import DEFAULTS, TRACK_CHOICE, has_structural_joint, track_length

@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from railjoint_contact.hertz import hertz_compression, hertz_force
-from railjoint_track.track import TrackModel, check_track_parameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import check_track_parameters
 from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameters, static_wheel_load
 
 from .. import schedule

@@ -198,7 +198,7 @@ def integrate(vehicle, track, data, iterations, h, inv_g, tolerance, profile, ba
     zw1, zw2 in the vehicle's DOFs; the output rows are ``railjoint.results.run.COLUMNS``;
     raises ``error`` if Newton does not converge.
     """
-    from railjoint_track import track as track_module
+    from railjoint_track import model as track_module
 
     from ..results.run import COLUMNS
     if COLUMNS != ("time", "x1", "x2", "F1", "F2", "zw1", "zw2", "zr1", "zr2", "z_rail_mon",

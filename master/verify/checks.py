@@ -12,7 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 from ..helpers import relative_change
 from .limits import LIMIT_DEPTHS, LIMIT_SPEEDS, QUICK_LIMIT_DEPTHS, QUICK_LIMIT_SPEEDS, dynamic_limits

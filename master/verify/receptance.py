@@ -16,7 +16,9 @@ import numpy as np
 from scipy.linalg import solve_banded
 from scipy.optimize import minimize_scalar
 
-from railjoint_track.track import TrackMesh, TrackParameters, assemble, upper_band
+from railjoint_track.assembly import assemble, upper_band
+from railjoint_track.mesh import TrackMesh
+from railjoint_track.parameters import TrackParameters
 
 
 class HarmonicTrack:

@@ -8,7 +8,9 @@ import dataclasses
 
 import numpy as np
 
-from railjoint_track.track import TrackModel, TrackParameters, assemble
+from railjoint_track.assembly import assemble
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 from .. import scenario as scenarios
 from ..solvers import monolithic

@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from railjoint_track.track import TrackMesh
+from railjoint_track.mesh import TrackMesh
 
 from .. import scenario
 from ..helpers import PAPER_TABLE1_FORCE_KN, staged_folder

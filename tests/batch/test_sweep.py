@@ -304,26 +304,23 @@ def test_series_come_back_from_pool_workers(tmp_path):
 
 
 def test_warm_kernels_compiles_in_the_parent_and_never_raises():
-    """Before spawned workers start, the parent compiles (or loads) the kernels each distinct
-    track needs; a case that cannot run is skipped (it fails in its own row).  In a fresh
-    process, so that nothing else compiled them first."""
+    """Before spawned workers start, the parent compiles (or loads) the kernels the cases need
+    (one version serves every track); a case that cannot run is skipped (it fails in its own
+    row).  In a fresh process, so that nothing else compiled them first."""
     code = """if True:
-        from railjoint import scenario
         from railjoint.batch import sweep
-        from railjoint.solvers import monolithic_loop
+        from railjoint.solvers.monolithic import compiled_loop
         from railjoint_track import kernels
-        from railjoint_track.track import TrackModel
         cosim_case = sweep.complete({"track": {"layers": 3, "elements_per_bay": 2}})
         mono_case = sweep.complete({"track": {"layers": 3, "elements_per_bay": 2},
                                     "simulation": {"solver": "monolithic"}})
         broken = sweep.complete({"simulation": {"solver": "monolithic"}})
         broken["track"]["bays"] = -1
-        band = TrackModel(scenario.track_parameters(cosim_case)).bandwidth
-        assert not kernels.compiled(band).track_step.signatures
-        assert not monolithic_loop.compiled(band).signatures
+        assert not kernels.track_step.signatures
+        assert not compiled_loop().loop.signatures
         sweep.warm_kernels([broken, cosim_case, mono_case])
-        assert kernels.compiled(band).track_step.signatures
-        assert monolithic_loop.compiled(band).signatures
+        assert kernels.track_step.signatures
+        assert compiled_loop().loop.signatures
     """
     import subprocess
     import sys

@@ -19,7 +19,7 @@ from pathlib import Path
 from railjoint import scenario
 from railjoint.solvers import cosim, monolithic
 from railjoint.tools import build
-from railjoint_track.track import TrackModel
+from railjoint_track.model import TrackModel
 
 SHORT = ["vehicle.start_position=26.5", "simulation.duration=0.06"]
 MODELS = {

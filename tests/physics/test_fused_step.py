@@ -13,7 +13,8 @@ import pytest
 
 from railjoint_track import kernels
 from railjoint_track.beam import hermite_shape, local_compliance, timoshenko_shape
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 H = 2e-5
 #: default, Timoshenko, three layers, a structural joint (a mesh that is not uniform: the

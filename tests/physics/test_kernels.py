@@ -19,7 +19,8 @@ from scipy.linalg import solveh_banded
 
 import railjoint_track
 from railjoint_track import jit_cache, kernels
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 #: half-bandwidths: two-layer (4), three-layer at 1 and 4 elements per bay (4, 10), a pad width
 #: (7), wider (19), the edge cases 0 (diagonal), 1 and 2

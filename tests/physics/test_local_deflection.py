@@ -29,7 +29,10 @@ from railjoint_track.adapter import COMMON_PARAMETERS
 from railjoint_contact.hertz import hertz_compression, hertz_force
 from railjoint_track.beam import local_compliance, timoshenko_phi
 from railjoint_track.feedback import max_feedback_gain
-from railjoint_track.track import MIN_PAD_WIDTH, TrackMesh, TrackModel, TrackParameters, assemble
+from railjoint_track.assembly import assemble
+from railjoint_track.mesh import TrackMesh
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import MIN_PAD_WIDTH, TrackParameters
 
 DEFAULT = TrackParameters()
 EI = DEFAULT.rail_youngs_modulus * DEFAULT.rail_second_moment

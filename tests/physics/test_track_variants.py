@@ -15,7 +15,7 @@ from railjoint_track import TrackMesh, TrackModel, TrackParameters, assemble, ch
 from railjoint_track.beam import (element_mass, element_stiffness, hermite_shape, timoshenko_mass,
                                   timoshenko_phi, timoshenko_rotation_shape, timoshenko_shape,
                                   timoshenko_stiffness)
-from railjoint_track.track import BEAMS, LAYERS
+from railjoint_track.parameters import BEAMS, LAYERS
 
 P = 1.0e5  # [N] point load (about one wheel load)
 DEFAULT = TrackParameters()

@@ -9,7 +9,8 @@ from fmpy.validation import validate_fmu
 from railjoint.solvers import contract
 from railjoint.tools import build
 from railjoint.solvers.slave import ContractError, Slave, SlaveError, check_contract
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 NAMES = tuple(build.FMUS)          # vehicle, track, track_timoshenko, track_ballast, contact
 TRACKS = ("track", "track_timoshenko", "track_ballast", "track_timoshenko_ballast")
@@ -83,7 +84,7 @@ def test_track_fmu_refuses_a_different_railjoint_track_in_the_process(fmus, tmp_
     # this process imported railjoint_track from the source tree; an FMU whose bundled copy
     # differs (another railjoint version) must not silently run the loaded code
     altered = rewrite_fmu(fmus["track"], tmp_path / "RailjointTrack.fmu",
-                          "resources/railjoint_track/track.py", lambda data: data + b"\n# v2\n")
+                          "resources/railjoint_track/model.py", lambda data: data + b"\n# v2\n")
     slave = Slave(altered, "track", contract.REQUIRED["track"])
     with pytest.raises(SlaveError, match="package differs from the copy this process already imported"):
         slave.setup(0.0, 1.0)

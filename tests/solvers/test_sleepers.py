@@ -8,8 +8,8 @@ import pytest
 from railjoint import scenario
 from railjoint.solvers import contract, cosim, monolithic
 from railjoint.solvers.slave import Slave
-from railjoint_track.track import (SleeperOverride, TrackModel, TrackParameters, parse_sleepers,
-                                   sleeper_text)
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import SleeperOverride, TrackParameters, parse_sleepers, sleeper_text
 
 SHORT = ["vehicle.start_position=26.5", "simulation.duration=0.06"]
 MODELS = {name: scenario.track_model_overrides(name) for name in scenario.TRACK_MODELS}

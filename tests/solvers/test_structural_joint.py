@@ -22,7 +22,8 @@ import pytest
 
 from railjoint import scenario
 from railjoint.solvers import cosim, monolithic
-from railjoint_track.track import TrackModel, TrackParameters, check_track_parameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters, check_track_parameters
 
 REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "defaults_reference.json").read_text())
 SHORT = ["vehicle.start_position=26.5", "simulation.duration=0.06"]

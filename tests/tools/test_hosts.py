@@ -13,7 +13,8 @@ import pytest
 
 from railjoint.tools import build, hosts
 from railjoint_contact import hertz
-from railjoint_track.track import TrackModel, TrackParameters
+from railjoint_track.model import TrackModel
+from railjoint_track.parameters import TrackParameters
 
 HOST_SOURCE = Path(__file__).resolve().parents[1] / "c_host" / "host.c"
 #: The host's environment is this plus railjoint.tools.hosts' variables, nothing from the test process:

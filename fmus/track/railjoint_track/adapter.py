@@ -38,7 +38,8 @@ from pathlib import Path
 from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave,
                        Fmi2Variability, Integer, Real, String)
 
-from .track import TrackModel, TrackParameters, check_track_parameters, parse_sleepers
+from .model import TrackModel
+from .parameters import TrackParameters, check_track_parameters, parse_sleepers
 
 _DEFAULTS = TrackParameters()
 

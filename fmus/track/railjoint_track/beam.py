@@ -153,7 +153,7 @@ def local_compliance(xi: float, length: float, bending_stiffness: float, phi: fl
     elements (Phi = 14.5) it is 1.567e-10 m/N on the Timoshenko rail and 2.65e-12 m/N on the
     Euler-Bernoulli one.  It is quasi-static (the element's mass is not in it): valid well below
     the clamped element's first frequency, 6.6 kHz for that Timoshenko element, 1.5 kHz at 0.6 m
-    (the limits and mesh advice in :mod:`railjoint_track.track`).
+    (the limits and mesh advice in ``docs/track.md``).
     """
     s = xi * (1.0 - xi)
     return length**3 * s * (4.0 * s * s + phi * (1.0 + s) + phi * phi) / (

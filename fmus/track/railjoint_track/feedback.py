@@ -1,6 +1,6 @@
 """Stability of a lagged contact force through the rail's local deflection.
 
-The rail under wheel j is ``zr_j = N(x_j) u + c(xi_j) F_j`` (:mod:`railjoint_track.track`), a
+The rail under wheel j is ``zr_j = N(x_j) u + c(xi_j) F_j`` (:mod:`railjoint_track.model`), a
 direct feedthrough of the force.  A scheme that feeds the contact force back with a lag (the
 master's ``"explicit"`` and ``"jacobi"`` couplings, and the fixed-step SSP hosts libcosim and
 ecos) closes the loop ``F_{n+1} = H(zw - N u - c F_n - irr)``: a force error ``e_n`` comes back
@@ -18,7 +18,8 @@ h = 2e-5 s, against c = 1.57e-10 m/N mid-element on the default Timoshenko mesh)
 same loop and adds to ``c``; it matters only where ``c`` is itself small.
 """
 from .beam import local_compliance
-from .track import TrackMesh, TrackParameters
+from .mesh import TrackMesh
+from .parameters import TrackParameters
 
 
 def hertz_stiffness(force: float, hertz_constant: float) -> float:

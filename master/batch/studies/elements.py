@@ -5,7 +5,7 @@ The cases keep their time series (``series=True``) and simulate both wheels' pas
 paper's maximum force may come from either wheel.
 """
 import numpy as np
-from railjoint_track.track import TrackMesh
+from railjoint_track.mesh import TrackMesh
 
 from ... import scenario
 from ...helpers import PAPER_TABLE1_FORCE_KN

@@ -12,7 +12,7 @@ monotonically with it) to 1e-6 relative.
 import copy
 import math
 
-from railjoint_track.track import TrackModel
+from railjoint_track.model import TrackModel
 
 from ... import scenario
 
