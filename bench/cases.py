@@ -65,8 +65,7 @@ def solver_case(args) -> dict:
 
 
 def track_step_case(args) -> dict:
-    from railjoint_track.model import TrackModel
-    from railjoint_track.parameters import TrackParameters
+    from railjoint_track import TrackModel, TrackParameters  # both trees export them here
     model = TrackModel(TrackParameters(elements_per_bay=args.elements, layers=args.layers,
                                        beam=args.beam))
     h, speed, x = 2e-5, 27.7778, 11.7
