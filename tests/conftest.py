@@ -33,6 +33,22 @@ def fmus(tmp_path_factory):
     return build.ensure_fmus(tmp_path_factory.mktemp("fmu-cache"))
 
 
+@pytest.fixture
+def share_kernels():
+    """``share_kernels(cache)``: links the session's compiled kernels (numba's cache of the
+    content-keyed copies, :mod:`railjoint_track.jit_cache`) into ``cache``, a test's future
+    ``RAILJOINT_CACHE`` (call it before setting that), so that the test's processes load them
+    instead of compiling again (only the slow test of tests/physics/test_kernels.py does)."""
+    def link(cache):
+        from railjoint.solvers.monolithic import compiled_loop
+        from railjoint_track import kernels
+        Path(cache).mkdir(parents=True, exist_ok=True)
+        for module in (kernels, compiled_loop()):
+            folder = Path(module.__file__).parent
+            (Path(cache) / folder.name).symlink_to(folder, target_is_directory=True)
+    return link
+
+
 def _rewrite_fmu(source, target, member: str, edit):
     """Copy the FMU ``source`` to ``target`` with archive member ``member`` replaced by
     ``edit(its bytes)``; returns ``target``."""

@@ -99,7 +99,7 @@ def _python_blocks(markdown: str) -> list[str]:
     return re.findall(r"```python\n(.*?)```", markdown, flags=re.S)
 
 
-def test_docs_api_example_runs(tmp_path, fmus, monkeypatch, capsys):
+def test_docs_api_example_runs(tmp_path, fmus, monkeypatch, capsys, share_kernels):
     """docs/api.md's code blocks, run in order in an empty folder; the printed numbers are the
     page's.  The default FMU cache points at the session's FMUs."""
     pytest.importorskip("pandas")
@@ -107,6 +107,7 @@ def test_docs_api_example_runs(tmp_path, fmus, monkeypatch, capsys):
     folder = next(iter(fmus.values())).parent
     (cache / "fmus").mkdir(parents=True)
     (cache / "fmus" / build.source_hash()).symlink_to(folder)
+    share_kernels(cache)
     monkeypatch.setenv("RAILJOINT_CACHE", str(cache))
     monkeypatch.chdir(tmp_path)
     text = (ROOT / "docs" / "api.md").read_text()

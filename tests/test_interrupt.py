@@ -128,10 +128,11 @@ def test_sigint_stops_a_serial_study_without_recording_a_failed_case(
     assert sorted(p.name for p in out.iterdir()) == ["cases"]  # no CSV, figures, summary
 
 
-def test_sigint_during_a_pool_study_exits_130_and_stops_its_workers(tmp_path, fmus):
+def test_sigint_during_a_pool_study_exits_130_and_stops_its_workers(tmp_path, fmus, share_kernels):
     out = tmp_path / "study"
     (tmp_path / "cache").mkdir()
     (tmp_path / "cache" / "fmus").symlink_to(next(iter(fmus.values())).parents[1])
+    share_kernels(tmp_path / "cache")
     env = {**os.environ, "RAILJOINT_CACHE": str(tmp_path / "cache")}
     proc = subprocess.Popen(_command(*STUDY, "--workers", "2", "--out", str(out)), env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)

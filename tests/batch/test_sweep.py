@@ -137,10 +137,11 @@ def test_fmu_bytes_are_written_once_per_content(tmp_path, monkeypatch):
 
 
 def test_user_track_fmu_travels_to_workers_as_bytes_keyed_by_content(tmp_path, fmus, lumped,
-                                                                   monkeypatch):
+                                                                   monkeypatch, share_kernels):
     # a remote Dask worker has no copy of the client's files: _on_dask sends the case with
     # track.fmu = "shipped:<name>" and the FMU's bytes beside the built ones; the worker writes
     # them to its cache and runs the same case, under the same key (content, not path)
+    share_kernels(tmp_path / "worker-cache")
     monkeypatch.setenv("RAILJOINT_CACHE", str(tmp_path / "worker-cache"))
     def user_case(fmu):  # the default track keys (the lumped FMU declares no bays), 10 ms
         return {"track": {"fmu": str(fmu)}, "vehicle": {"start_position": 27.2},
@@ -166,8 +167,9 @@ def test_user_track_fmu_travels_to_workers_as_bytes_keyed_by_content(tmp_path, f
 
 # --- sweeps ----------------------------------------------------------------------------------
 
-def test_pool_and_dask_local_cluster_give_identical_rows(tmp_path, fmus, monkeypatch):
+def test_pool_and_dask_local_cluster_give_identical_rows(tmp_path, fmus, monkeypatch, share_kernels):
     pytest.importorskip("distributed")
+    share_kernels(tmp_path / "worker-cache")
     monkeypatch.setenv("RAILJOINT_CACHE", str(tmp_path / "worker-cache"))  # the workers' cache
     cases = [case(joint={"depth": d}) for d in (0.001, 0.002)]
     cases.append(case(joint={"depth": 0.003}, simulation={"coupling": "explicit"}))

@@ -66,21 +66,67 @@ def test_solve_matches_lapack(kd):
         assert relative(dense @ x, b) < 1e-12, n
 
 
-def test_the_factor_rebuilds_the_matrix():
-    """``A = V^T D^2 V`` from the stored arrays: ``backward`` holds V's rows, ``forward`` its
-    columns (the rows of V^T), ``pivots = 1 / D^2``."""
-    kd, n = 3, 20
+@pytest.mark.parametrize("kd", sorted({*BANDS, 3, 5, 13} - {0}))
+def test_the_two_sided_factor_solves_every_size(kd):
+    """The factor from both ends (kernels.factorize) on every size about its limits: one block
+    below 3 kd rows, the split m = (n - kd) // 2 with the bottom block one row longer or not,
+    the coupling corner at its smallest.  Against LAPACK's one-sided solve: 1e-12 relative (a
+    well-conditioned random matrix; both orders of elimination are backward stable), and the
+    residual; the generic sweeps (kd read at run time) equal to round-off.  kd = 3 uses
+    three of the four register terms, kd = 5 the first far term.  The blocks' sizes are what the
+    sweeps assume."""
+    rng = np.random.default_rng(kd + 300)
+    for n in sorted({kd + 1, 2 * kd, 3 * kd - 1, 3 * kd, 3 * kd + 1, 3 * kd + 2, 4 * kd + 3, 61}):
+        ab, dense = random_band(n, kd, rng)
+        forward, backward, pivots = kernels.factorize(ab)
+        m = kernels.split.py_func(n, kd)
+        assert forward.shape == (n + kd, kd) and backward.shape == (n, kd) and pivots.shape == (n,)
+        assert m == (n if n < 3 * kd else (n - kd) // 2) and (m == n or n - m - kd >= m >= kd)
+        b = rng.standard_normal(n)
+        x = b.copy()
+        kernels.solve(forward, backward, pivots, x)
+        assert relative(x, solveh_banded(ab, b)) < 1e-12, n
+        assert relative(dense @ x, b) < 1e-12, n
+        generic = b.copy()  # the sweeps with kd read at run time
+        kernels.forward_sweep(forward, generic, kd)
+        kernels.backward_sweep(forward, backward, pivots, generic, kd)
+        assert relative(generic, x) < 1e-15, n
+
+
+@pytest.mark.parametrize("kd, n", [(3, 20), (3, 21), (5, 40)])  # n - 2m = kd + 1, kd, kd
+def test_the_two_sided_factor_is_the_cholesky_factor_of_the_reordered_matrix(kd, n):
+    """``P A P^T = V^T D^2 V`` rebuilt from the stored arrays (P: rows 0..m-1, then n-1 down to
+    m): the top block's and the reversed bottom block's unit factors and the coupling block."""
     ab, dense = random_band(n, kd, np.random.default_rng(7))
     forward, backward, pivots = kernels.factorize(ab)
-    v = np.eye(n)
-    for r in range(1, kd + 1):
-        v[np.arange(n - r), np.arange(r, n)] = backward[:n - r, r - 1]
-        assert (forward[r:, r - 1] == backward[:n - r, r - 1]).all()
-    assert relative(v.T @ np.diag(1.0 / pivots) @ v, dense) < 1e-14
+    m = kernels.split.py_func(n, kd)
+    order = list(range(m)) + list(range(n - 1, m - 1, -1))
+    v = np.eye(n)  # V in the reordered numbering
+    position = {row: p for p, row in enumerate(order)}
+    for row in range(n):
+        for r in range(1, kd + 1):
+            if row < m and row + r < m:
+                v[position[row], position[row + r]] = backward[row, r - 1]
+            if row >= m and row - r >= m:
+                v[position[row], position[row - r]] = backward[row, r - 1]
+    for s in range(kd):
+        for c in range(kd):
+            v[position[m - kd + s], position[m + c]] = forward[n + s, c]
+    assert np.allclose(np.triu(v), v)  # unit upper triangular in that order
+    reordered = dense[np.ix_(order, order)]
+    assert relative(v.T @ np.diag(1.0 / pivots[order]) @ v, reordered) < 1e-14
+    for row in range(n):  # forward holds the same entries by column
+        for r in range(1, kd + 1):
+            if row < m and row - r >= 0:
+                assert forward[row, r - 1] == v[position[row - r], position[row]]
+            if row >= m and row + r < n:
+                assert forward[row, r - 1] == v[position[row + r], position[row]]
 
 
-@pytest.mark.parametrize("row", [0, 5, 19])
+@pytest.mark.parametrize("row", [5, 7, 8, 10, 15])  # top block, its coupling rows, bottom block
 def test_factorize_refuses_an_indefinite_matrix_and_names_the_row(row):
+    """n = 20, kd = 3: top block rows 0..7 (5..7 coupled), bottom block 8..19 (8..10 coupled,
+    where the Schur update comes in)."""
     ab, _ = random_band(20, 3, np.random.default_rng(0))
     ab[-1, row] = -1e3
     with pytest.raises(np.linalg.LinAlgError, match=f"not positive definite \\(at row {row}\\)"):

@@ -20,7 +20,7 @@ def __getattr__(name):
     if name == "kernels":
         from .jit_cache import load
         return load(f"{__name__}.kernels", Path(__file__).with_name("kernels.py"),
-                    what="the track kernels", seconds=10)
+                    what="the track kernels", seconds=20)
     if name in _EXPORTS:
         return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -4,8 +4,8 @@ the force-free response, the commit with cached response rows, and the fused FMU
 :mod:`railjoint_track.model` assembles the matrices; these kernels do the arithmetic over the
 DOFs and, in the fused step (:func:`track_step`), the wheels' geometry (element, shape
 functions, local compliance) and the load recording.  With ``K_eff = K + 2/h C + 4/h^2 M =
-V^T D^2 V`` (V unit upper triangular, banded: :func:`factorize`), the average-acceleration
-Newmark step is
+P^T V^T D^2 V P`` (V unit upper triangular, banded, P the order of :func:`factorize`), the
+average-acceleration Newmark step is
 
     u_free = K_eff^-1 [M (4/h^2 u0 + 4/h v0 + a0) + C (2/h u0 + v0)]        (free response)
     u1 = u_free + sum_r w_r R_r,   R_r = K_eff^-1 e_{d_r}                   (commit)
@@ -14,8 +14,12 @@ Newmark step is
 with the rows ``R_r`` of ``K_eff^-1`` at the DOFs ``d_r`` of the elements under the wheels
 cached while they stay the same, and ``w_r`` the forces times their shape functions.  M and C
 are kept as their nonzero diagonals (:func:`history_operator`), the factor as ``(forward,
-backward, pivots)`` (:func:`factorize`).  Every kernel takes the half-bandwidth from its arrays:
-one compiled version serves every track.
+backward, pivots)``, factored from both ends (:func:`factorize`): a solve's two sweeps are
+latency-bound (each row waits for the one before), and from both ends each runs as two
+independent chains carrying their four nearest unknowns in registers.  Every kernel takes the
+half-bandwidth from its arrays; :func:`solve` runs the sweeps compiled for the constant
+half-bandwidths of :data:`CONSTANT_BANDS`, any other one generically (issue 18 measured the
+monolithic default run 2.2x slower on the one-sided factor's plainest sweeps).
 
 numba compiles the kernels at their first call and keeps them in its cache (``cache=True``);
 this module is imported from a content-keyed copy (:mod:`railjoint_track.jit_cache`), so that
@@ -69,45 +73,201 @@ def history_operator(mass: np.ndarray, damping: np.ndarray):
 
 
 def factorize(upper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(forward, backward, pivots)`` of ``A = V^T D^2 V`` for a symmetric positive definite
-    band matrix A in LAPACK upper band storage (k + 1, n): LAPACK ``dpbtrf``'s ``U = D V``, with
-    ``forward[i, r - 1] = V[i - r, i]`` (row i of V^T), ``backward[i, r - 1] = V[i, i + r]`` (row
-    i of V), zero outside the matrix, both (n, k), and ``pivots = 1 / D^2`` (n,).
+    """``(forward, backward, pivots)`` of a symmetric positive definite band matrix given in
+    LAPACK upper band storage, factored from both ends (a twisted factorization).
 
-    Raises ``numpy.linalg.LinAlgError`` if A is not positive definite, naming the row where the
-    factorization failed.
+    The top block, rows ``0..m-1`` (``m = split(n, kd)``), is factored downward and the bottom
+    block, rows ``m..n-1``, upward from row n - 1: the Cholesky factor ``R = D V`` (LAPACK
+    ``dpbtrf`` on each block) of ``P A P^T``, P the order ``0, ..., m-1, n-1, ..., m``, so that a
+    solve runs two independent sweeps side by side.  The blocks couple only through the kd x kd
+    block ``W = R11^-T B^T`` between the top block's last kd rows and the bottom block's rows
+    ``m..m+kd-1`` (by original number: the last ones it factors, going upward; B: A's entries
+    between them); the bottom block is factored with ``W^T W`` taken from that corner (the
+    Schur complement).  Cholesky under a symmetric permutation: as stable as the one-sided
+    factor (its backward error bound does not depend on the order).
+
+    Storage, by original row: ``forward[i, r - 1]`` multiplies ``x[i - r]`` in the top block and
+    ``x[i + r]`` in the bottom one (V's entries above the diagonal of row i's column),
+    ``backward[i, r - 1]`` multiplies ``x[i + r]`` in the top block and ``x[i - r]`` in the
+    bottom one (V's row i), zero outside the block; ``pivots = 1 / D^2``; ``forward[n + s, c]``
+    (kd rows more) the coupling between rows ``m - kd + s`` and ``m + c``, ``(D1^-1 W)[s, kd -
+    1 - c]`` (W's columns are in the reversed order).  Below 3 kd rows (or kd = 0), m = n: one
+    block, one sweep each way.
+
+    Raises ``numpy.linalg.LinAlgError`` if the matrix is not positive definite, naming the row
+    where its factorization failed.
     """
-    factor, info = lapack.dpbtrf(upper)  # U[i, i + r] = factor[k - r, i + r]
+    kd, n = upper.shape[0] - 1, upper.shape[1]
+    m = split.py_func(n, kd)  # plain Python: no numba here
+    forward, backward, pivots = np.zeros((n + kd, kd)), np.zeros((n, kd)), np.zeros(n)
+    top = _cholesky(upper[:, :m], lambda info: info - 1)
+    forward[:m], backward[:m], pivots[:m], diagonal = _unit_factor(top)
+    if m == n:
+        return forward, backward, pivots
+    rows = n - m
+    # the bottom block in reverse order (row p = original row n - 1 - p), upper band storage:
+    # reversed[kd - d, q] = A[n - 1 - q, n - 1 - q + d]
+    reversed_block = np.zeros((kd + 1, rows))
+    for d in range(kd + 1):
+        q = np.arange(d, rows)
+        reversed_block[kd - d, d:] = upper[kd - d, n - 1 - q + d]
+    # W = R11^-T B^T on the top block's last kd rows (R11^-T keeps B^T's zero rows zero), its
+    # columns the reversed block's last kd rows (original rows m + kd - 1 - c)
+    coupling = np.zeros((kd, kd))
+    for s in range(kd):
+        for c in range(kd):
+            i, j = m - kd + s, m + kd - 1 - c
+            if j - i <= kd:
+                coupling[s, c] = upper[kd + i - j, j]
+    tail = np.zeros((kd, kd))  # R11[m - kd:, m - kd:]
+    for a in range(kd):
+        tail[a, a:] = top[kd - np.arange(kd - a), m - kd + np.arange(a, kd)]
+    w, info = lapack.dtrtrs(tail, coupling, lower=0, trans=1)
+    if info != 0:  # R11's diagonal is positive: cannot happen with a factor dpbtrf accepted
+        raise np.linalg.LinAlgError(f"band matrix: singular coupling block (dtrtrs info {info})")
+    schur = w.T @ w
+    for a in range(kd):
+        for b in range(a, kd):
+            reversed_block[kd + a - b, rows - kd + b] -= schur[a, b]
+    f2, b2, p2, _ = _unit_factor(_cholesky(reversed_block, lambda info: n - info))
+    forward[m:n], backward[m:n], pivots[m:n] = f2[::-1], b2[::-1], p2[::-1]
+    forward[n:] = (w / diagonal[m - kd:m, None])[:, ::-1]
+    return forward, backward, pivots
+
+
+def _cholesky(upper: np.ndarray, row_of) -> np.ndarray:
+    """LAPACK ``dpbtrf`` of one block; ``row_of(info)``: the matrix row where it failed."""
+    factor, info = lapack.dpbtrf(upper)
     if info != 0:
-        raise np.linalg.LinAlgError(f"band matrix not positive definite (at row {info - 1})")
+        raise np.linalg.LinAlgError(f"band matrix not positive definite (at row {row_of(info)})")
+    return factor
+
+
+def _unit_factor(factor: np.ndarray):
+    """``(forward, backward, pivots, diagonal)`` of a ``dpbtrf`` factor ``U = D V``:
+    ``forward[i, r - 1] = V[i - r, i]``, ``backward[i, r - 1] = V[i, i + r]``, ``1 / D^2``, D."""
     kd, n = factor.shape[0] - 1, factor.shape[1]
     diagonal = factor[kd]
     forward, backward = np.zeros((n, kd)), np.zeros((n, kd))
-    for r in range(1, kd + 1):
+    for r in range(1, kd + 1):  # U[i, i + r] = factor[kd - r, i + r]
         above = factor[kd - r, r:] / diagonal[:n - r]  # V[i, i + r], i = 0..n-r-1
         backward[:n - r, r - 1] = above
         forward[r:, r - 1] = above
-    return forward, backward, 1.0 / diagonal**2
+    return forward, backward, 1.0 / diagonal**2, diagonal
 
 
 # ---------------------------------------------------------------------------------------------
 # The step's kernels (fused multiply-adds allowed: FASTMATH)
 
+@njit(inline="always")
+def split(n, kd):
+    """The rows of the factor's top block (:func:`factorize`): ``(n - kd) // 2``, or n (one
+    block) below 3 kd rows and for kd = 0."""
+    m = (n - kd) // 2
+    return m if m >= kd and kd > 0 else n
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def _row(coef, x, i, total, near, kd, guard, step, low, limit):
+    """``total - sum_r coef[i, r - 1] x[i + step r]``, r = 1..kd, a sweep's row going down
+    (``step = -1``) or up (``+1``): the four nearest from registers, ``near = (x[i + step],
+    ..., x[i + 4 step])`` (zeros outside ``low..limit-1``: the caller starts a chain with
+    zeros), so that the row-to-row dependency is one fused multiply-add, not a store-to-load
+    round trip; the farther ones (kd > 4) from x, only those inside ``low..limit-1`` when
+    ``guard``.  Returns the total and the next row's ``near``."""
+    for r in range(kd, 4, -1):
+        if not guard or low <= i + step * r < limit:
+            total -= coef[i, r - 1] * x[i + step * r]
+    if kd >= 4:
+        total -= coef[i, 3] * near[3]
+    if kd >= 3:
+        total -= coef[i, 2] * near[2]
+    if kd >= 2:
+        total -= coef[i, 1] * near[1]
+    if kd >= 1:
+        total -= coef[i, 0] * near[0]
+    return total, (total, near[0], near[1], near[2])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def forward_sweep(forward, x, kd):
+    """``x <- V^-T x`` in place (the factor of :func:`factorize`): the top block downward and
+    the bottom block upward in one loop, two independent dependency chains; then the bottom
+    block's last rows (n - 1 - m down to m, kd or kd + 1 of them), the last kd of which (rows
+    m + kd - 1 down to m) take the coupling to the top block's last kd unknowns."""
+    n = forward.shape[0] - forward.shape[1]  # the coupling's kd rows follow the n rows
+    m = split(n, kd)
+    top = bottom = (0.0, 0.0, 0.0, 0.0)
+    if m == n:
+        for i in range(n):
+            x[i], top = _row(forward, x, i, x[i], top, kd, i < kd, -1, 0, n)
+        return
+    for t in range(kd):  # the blocks' first rows: their bands reach out of the block
+        j = n - 1 - t
+        x[t], top = _row(forward, x, t, x[t], top, kd, True, -1, 0, n)
+        x[j], bottom = _row(forward, x, j, x[j], bottom, kd, True, 1, 0, n)
+    for t in range(kd, m):
+        j = n - 1 - t
+        x[t], top = _row(forward, x, t, x[t], top, kd, False, -1, 0, n)
+        x[j], bottom = _row(forward, x, j, x[j], bottom, kd, False, 1, 0, n)
+    for j in range(n - 1 - m, m - 1, -1):
+        total = x[j]
+        if j < m + kd:  # coupled to the top block's last kd rows
+            for s in range(kd):
+                total -= forward[n + s, j - m] * x[m - kd + s]
+        x[j], bottom = _row(forward, x, j, total, bottom, kd, False, 1, 0, n)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def backward_sweep(forward, backward, pivots, x, kd):
+    """``x <- V^-1 (pivots * x)`` in place: the bottom block's rows m..m+kd-1 first, then the
+    top block upward (its last kd rows take the coupling to those) and the bottom block's
+    other rows downward in one loop."""
+    n = backward.shape[0]
+    m = split(n, kd)
+    top = bottom = (0.0, 0.0, 0.0, 0.0)
+    if m == n:
+        for i in range(n - 1, -1, -1):
+            x[i], top = _row(backward, x, i, x[i] * pivots[i], top, kd, i + kd >= n, 1, 0, n)
+        return
+    for j in range(m, m + kd):
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, True, -1, m, n)
+    for t in range(kd):
+        i, j = m - 1 - t, m + kd + t
+        total = x[i] * pivots[i]
+        for c in range(kd):
+            total -= forward[n + kd - 1 - t, c] * x[m + c]
+        x[i], top = _row(backward, x, i, total, top, kd, True, 1, 0, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
+    for t in range(kd, m):
+        i, j = m - 1 - t, m + kd + t
+        x[i], top = _row(backward, x, i, x[i] * pivots[i], top, kd, False, 1, 0, m)
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
+    for j in range(2 * m + kd, n):
+        x[j], bottom = _row(backward, x, j, x[j] * pivots[j], bottom, kd, False, -1, m, n)
+
+
+#: Half-bandwidths whose sweeps are compiled with kd a constant (the rows' short loops
+#: unrolled): two layers (either beam, any mesh) and three layers at 4 elements per bay.  Other
+#: bands run the same sweeps with kd read from the factor (about 4x slower per solve).
+CONSTANT_BANDS = (4, 10)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def solve(forward, backward, pivots, x):
-    """``x <- A^-1 x`` in place with the factor of :func:`factorize`: ``x <- V^-T x`` (rows
-    downward), ``x <- pivots * x``, ``x <- V^-1 x`` (rows upward)."""
-    n, kd = forward.shape
-    for i in range(n):
-        total = x[i]
-        for r in range(1, min(kd, i) + 1):
-            total -= forward[i, r - 1] * x[i - r]
-        x[i] = total
-    for i in range(n - 1, -1, -1):
-        total = x[i] * pivots[i]
-        for r in range(1, min(kd, n - 1 - i) + 1):
-            total -= backward[i, r - 1] * x[i + r]
-        x[i] = total
+    """``x <- A^-1 x`` in place with the factor of :func:`factorize`: the sweeps for the
+    constant kd of :data:`CONSTANT_BANDS` (one compile of each, with this function), else for
+    any kd."""
+    kd = forward.shape[1]
+    if kd == 4:
+        forward_sweep(forward, x, 4)
+        backward_sweep(forward, backward, pivots, x, 4)
+    elif kd == 10:
+        forward_sweep(forward, x, 10)
+        backward_sweep(forward, backward, pivots, x, 10)
+    else:
+        forward_sweep(forward, x, kd)
+        backward_sweep(forward, backward, pivots, x, kd)
 
 
 @njit(cache=True, fastmath=FASTMATH)
