@@ -35,7 +35,8 @@ def modules():
     """``(scenario, cosim, monolithic, build)`` of the tree on sys.path."""
     try:
         from railjoint import scenario
-        from railjoint.solvers import cosim, monolithic
+        from railjoint.solvers import monolithic
+        from railjoint.solvers.cosim import master as cosim
         from railjoint.tools import build
     except ImportError:  # before the restructure
         from master import build, cosim, monolithic, scenario

@@ -26,7 +26,7 @@ from railjoint import scenario
 from railjoint.results import summary as results
 from railjoint.solvers import cosim, fast_path, monolithic
 from railjoint.tools import build
-from railjoint.solvers.slave import Slave
+from railjoint.solvers.cosim.slave import Slave
 from railjoint_track.track import TrackMesh, TrackModel
 from railjoint_vehicle.vehicle import VehicleModel
 

@@ -332,7 +332,7 @@ def _run_summary(path: Path) -> dict:
 
 def _fmus_in(folder: Path) -> dict:
     """The FMUs of ``build.FMUS`` found in ``folder``; the vehicle, track and contact must be."""
-    from .solvers import cosim
+    from .solvers.cosim import master as cosim
     from .tools import build
     paths = {name: path for name, path in build.fmu_paths(folder).items() if path.exists()}
     missing = [name for name in cosim.KINDS if name not in paths]

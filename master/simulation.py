@@ -75,6 +75,6 @@ def solver_module(scenario: dict):
     if scenario["simulation"]["solver"] == "monolithic":
         from .solvers import monolithic
         return monolithic
-    from .solvers import cosim
+    from .solvers.cosim import master as cosim
     from .tools import build  # noqa: F401  (ensure_fmus)
     return cosim

@@ -37,7 +37,8 @@ def loaded(modules: set[str], names) -> list[str]:
 def test_monolithic_run_imports_neither_other_commands_nor_fmi(tmp_path):
     modules = modules_after(["run", *SHORT, "--solver", "monolithic", "--out", str(tmp_path / "run")])
     assert loaded(modules, NEVER_IN_RUN) == []
-    assert loaded(modules, ("fmpy", "pythonfmu", "railjoint.solvers.cosim", "railjoint.tools")) == []
+    assert loaded(modules, ("fmpy", "pythonfmu", "railjoint.solvers.cosim.master",
+                            "railjoint.solvers.cosim.slave", "railjoint.tools")) == []
     assert {"railjoint.solvers.monolithic", "railjoint.results.figure", "matplotlib.figure"} <= modules
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
         "contact_force.png", "summary.json", "timeseries.csv"]
@@ -48,7 +49,7 @@ def test_cosim_run_imports_none_of_the_other_commands(tmp_path, fmus):
     fmu_dir = str(next(iter(fmus.values())).parent)
     modules = modules_after(["run", *SHORT, "--fmu-dir", fmu_dir, "--out", str(tmp_path / "run")])
     assert loaded(modules, NEVER_IN_RUN) == []
-    assert {"railjoint.solvers.cosim", "fmpy"} <= modules
+    assert {"railjoint.solvers.cosim.master", "fmpy"} <= modules
 
 
 def test_the_command_line_module_is_light():

@@ -9,14 +9,14 @@ import railjoint
 PACKAGE = Path(railjoint.__file__).resolve().parent
 #: Layers, bottom first; a module may import from its layer and the ones before it.
 LAYERS = [
-    {"errors", "interrupts", "helpers", "solvers", "results", "tools", "verify", "batch", "batch.studies",
-     "outputs"},
+    {"errors", "interrupts", "helpers", "solvers", "solvers.cosim", "results", "tools", "verify", "batch",
+     "batch.studies", "outputs"},
     {"parameters", "results.peaks", "schedule"},
     {"scenario", "formulas", "steplimits"},
     {"results.run", "verify.receptance"},
-    {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling",
+    {"solvers.cosim.acceleration", "solvers.cosim.slave", "solvers.cosim.contract", "solvers.cosim.coupling",
      "tools.build", "tools.hosts", "solvers.monolithic_loop", "results.figure"},
-    {"solvers.cosim", "solvers.monolithic", "results.summary"},
+    {"solvers.cosim.master", "solvers.monolithic", "results.summary"},
     {"simulation"},
     {"tools.fmucheck", "tools.ssp", "verify.statics", "verify.limits", "verify.checks", "verify.peak_checks",
      "batch.sweep"},

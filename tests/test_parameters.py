@@ -144,7 +144,7 @@ def test_the_fmus_default_experiment_is_the_default_scenarios(slaves):
 
 def test_the_fmus_declare_the_contracts_units(slaves):
     """check-fmu's units (railjoint.solvers.contract.UNITS) are the built-in FMUs' own."""
-    from railjoint.solvers import contract
+    from railjoint.solvers.cosim import contract
     for kind in ("vehicle", "contact"):
         declared = slaves[kind].UNITS
         for name in (n for names in contract.REQUIRED[kind].values() for n in names):

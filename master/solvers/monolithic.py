@@ -41,7 +41,7 @@ from .. import schedule
 from ..errors import ContactSolveError
 from ..helpers import progress_bar, tick
 from ..results.run import COLUMNS, FORCES, RunResult
-from .contract import rail_profile
+from .cosim.contract import rail_profile
 from ..scenario import track_parameters
 
 #: Newton stops when max |dF| <= NEWTON_TOLERANCE * P0 (quadratic convergence: the remaining

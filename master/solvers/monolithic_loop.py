@@ -26,13 +26,13 @@ import numpy as np
 from railjoint_track import aot, kernel_cache, kernels
 from railjoint_track.aot import njit
 
-from .. import helpers
+from .cosim import coupling
 
 #: Compiled code of these files is inlined into this module's cached kernels (kernel_cache).
-KERNEL_SOURCES = (kernels.__file__, kernel_cache.__file__, helpers.__file__)
+KERNEL_SOURCES = (kernels.__file__, kernel_cache.__file__, coupling.__file__)
 
 FASTMATH = kernels.FASTMATH
-_predict = njit(helpers.predict_force)
+_predict = njit(coupling.predict_force)
 
 #: Status codes of the loop: all steps done, or Newton failed at the step returned with it.
 DONE, NEWTON_FAILED = 0, 1

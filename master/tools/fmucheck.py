@@ -22,10 +22,10 @@ from fmpy.validation import validate_fmu
 
 from .. import scenario
 from ..parameters import DEFAULT_EXPERIMENT
-from ..solvers import contract
+from ..solvers.cosim import contract
 from railjoint_vehicle.vehicle import VehicleParameters, static_wheel_load
 
-from ..solvers.slave import ContractError, Slave, SlaveError, check_contract
+from ..solvers.cosim.slave import ContractError, Slave, SlaveError, check_contract
 
 #: Units the contract's variables must have when they declare one (the interface contract's).
 UNITS = contract.UNITS

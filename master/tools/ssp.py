@@ -36,11 +36,11 @@ from xml.etree import ElementTree
 
 from ..errors import ScenarioError, SspError
 from ..helpers import atomic_path
-from ..solvers.contract import REQUIRED, parameters
+from ..solvers.cosim.contract import REQUIRED, parameters
 from ..results.run import COLUMNS
-from ..solvers.cosim import KINDS, coupled, fmu_files
+from ..solvers.cosim.master import KINDS, coupled, fmu_files
 from ..scenario import to_toml
-from ..solvers.slave import read_fmu_description
+from ..solvers.cosim.slave import read_fmu_description
 
 SSD = "SystemStructure.ssd"
 #: The name of every component's parameter set (ecos applies bindings only by this name:

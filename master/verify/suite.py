@@ -19,7 +19,8 @@ from railjoint_track.track import TrackMesh
 
 from .. import scenario
 from ..helpers import PAPER_TABLE1_FORCE_KN, staged_folder
-from ..solvers import cosim, monolithic
+from ..solvers import monolithic
+from ..solvers.cosim import master as cosim
 from . import checks, peak_checks
 from ..results.peaks import wheel_peaks
 

@@ -12,7 +12,7 @@ import pytest
 from railjoint.results.run import COLUMNS
 from railjoint import scenario
 from railjoint.batch import sweep
-from railjoint.solvers import cosim
+from railjoint.solvers.cosim import master as cosim
 from railjoint.results.peaks import wheel_peaks
 
 #: A small case (about 0.2 s): 30 bays of 2 elements (18 m), the joint at mid-span of bay 15;

@@ -17,7 +17,8 @@ from pathlib import Path
 
 
 from railjoint import scenario
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint.tools import build
 from railjoint_track.track import TrackModel
 

@@ -38,7 +38,8 @@ def run_all() -> dict:
     """Every case with both solvers, with the packages on sys.path."""
     from railjoint import scenario
     from railjoint.results import summary as summaries
-    from railjoint.solvers import cosim, monolithic
+    from railjoint.solvers import monolithic
+    from railjoint.solvers.cosim import master as cosim
     from railjoint.tools import build
 
     fmus = build.ensure_fmus()

@@ -7,8 +7,9 @@ import pytest
 
 from railjoint import scenario
 from railjoint.results import peaks
-from railjoint.solvers import contract, monolithic
-from railjoint.solvers.slave import Slave
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import contract
+from railjoint.solvers.cosim.slave import Slave
 from railjoint_contact.geometry import (JOINT_GRID_SPACING, ProfileError, RailProfile,
                                         example_profile_path, parse_profile_lines,
                                         parse_profile_text, profile_text, read_profile,
@@ -229,7 +230,7 @@ def test_contact_fmu_string_and_boolean_parameters_and_rollback(fmus):
 
 
 def test_contact_fmu_refuses_a_step_without_the_filter(fmus):
-    from railjoint.solvers.slave import SlaveError
+    from railjoint.solvers.cosim.slave import SlaveError
     values = contract.parameters("contact", scenario.load())
     values["joint.step_height"] = 0.001
     slave = _contact(fmus, values)

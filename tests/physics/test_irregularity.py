@@ -9,8 +9,9 @@ import pytest
 from scipy.signal import welch
 
 from railjoint import scenario
-from railjoint.solvers import contract, monolithic
-from railjoint.solvers.slave import Slave
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import contract
+from railjoint.solvers.cosim.slave import Slave
 from railjoint_contact.geometry import RailProfile
 
 LONGEST = 27.0          # [m] max_wavelength: the 54 m track holds two of the longest waves
@@ -149,7 +150,7 @@ def test_bad_irregularity_keys_are_refused(override, match):
 
 
 def test_monolithic_and_cosim_see_the_same_random_profile(fmus):
-    from railjoint.solvers import cosim
+    from railjoint.solvers.cosim import master as cosim
     s = scenario.load(None, ["vehicle.start_position=25.5", "simulation.duration=0.02",
                              'irregularity.spectrum="fra"', "irregularity.seed=4",
                              "contact.wheel_filter=true"])

@@ -22,9 +22,10 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import cosim, monolithic
-from railjoint.solvers.contract import REQUIRED
-from railjoint.solvers.slave import Slave
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
+from railjoint.solvers.cosim.contract import REQUIRED
+from railjoint.solvers.cosim.slave import Slave
 from railjoint_track.adapter import COMMON_PARAMETERS
 from railjoint_contact.hertz import hertz_compression, hertz_force
 from railjoint_track.beam import local_compliance, timoshenko_phi

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from railjoint.solvers.acceleration import IQNILS, Aitken, least_squares
+from railjoint.solvers.cosim.acceleration import IQNILS, Aitken, least_squares
 
 # An affine contraction F -> A F + b like the coupling map of one step (the forces barely
 # change the displacements within a step): fixed point (I - A)^-1 b.

@@ -6,7 +6,8 @@ import pytest
 
 from railjoint import scenario, schedule
 from railjoint.results.peaks import wheel_peaks
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 
 #: 3.3 m of level rail before the dip's start (120 ms at 100 km/h), both wheels' P2 windows
 BASE = ["vehicle.start_position=24.0", 'simulation.duration="auto"']

@@ -6,9 +6,9 @@ import pytest
 
 from railjoint.errors import CouplingError
 from railjoint import scenario
-from railjoint.solvers import cosim
+from railjoint.solvers.cosim import master as cosim
 from railjoint.results.peaks import wheel_peaks
-from railjoint.solvers.slave import SlaveError
+from railjoint.solvers.cosim.slave import SlaveError
 
 # The leading wheel starts 0.8 m before the joint and crosses it at t = 28.8 ms.
 SHORT = ["vehicle.start_position=26.5", "simulation.duration=0.06"]

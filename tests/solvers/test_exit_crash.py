@@ -23,8 +23,8 @@ import textwrap
 
 import pytest
 
-from railjoint.solvers import contract
-from railjoint.solvers.slave import Slave, release_interpreter_state
+from railjoint.solvers.cosim import contract
+from railjoint.solvers.cosim.slave import Slave, release_interpreter_state
 
 PY_STATE = "_ZN12_GLOBAL__N_17pyStateE"  # (anonymous namespace)::pyState
 
@@ -82,9 +82,10 @@ PROBE = textwrap.dedent("""
     if {mode!r} in ("unclosed", "foreign"):  # registered before railjoint.solvers.slave's atexit,
         atexit.register(lambda: print(json.dumps(sys.modules["test_exit_crash"].pythonfmu_states())))
     from test_exit_crash import pythonfmu_states
-    from railjoint.solvers import contract, cosim
+    from railjoint.solvers.cosim import contract
+    from railjoint.solvers.cosim import master as cosim
     from railjoint import scenario
-    from railjoint.solvers.slave import Slave, SlaveError
+    from railjoint.solvers.cosim.slave import Slave, SlaveError
     fmus = json.loads({fmus!r})
     if {mode!r} == "foreign":  # an instance another host in this process keeps (as libcosim)
         from fmpy import extract, read_model_description

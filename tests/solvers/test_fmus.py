@@ -6,9 +6,9 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from railjoint.solvers import contract
+from railjoint.solvers.cosim import contract
 from railjoint.tools import build
-from railjoint.solvers.slave import ContractError, Slave, SlaveError, check_contract
+from railjoint.solvers.cosim.slave import ContractError, Slave, SlaveError, check_contract
 from railjoint_track.track import TrackModel, TrackParameters
 
 NAMES = tuple(build.FMUS)          # vehicle, track, track_timoshenko, track_ballast, contact
@@ -199,7 +199,7 @@ def test_repeated_instantiation_in_one_process(fmus, name):
 def test_log_messages_kept_per_instance_are_bounded():
     """An FMU that logs every step must not grow the master's memory: the logger keeps the
     latest ``MESSAGES_KEPT`` messages of an instance, which the next failure reports."""
-    from railjoint.solvers import slave
+    from railjoint.solvers.cosim import slave
     for i in range(10 * slave.MESSAGES_KEPT):
         slave._log(None, b"chatty", 0, b"info", f"step {i}".encode())
     kept = slave._messages.pop("chatty")

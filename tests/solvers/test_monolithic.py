@@ -6,7 +6,8 @@ import pytest
 from railjoint.results.run import COLUMNS
 from railjoint import scenario
 from railjoint.results import summary as results
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint.results.peaks import wheel_peaks
 from railjoint_vehicle import VehicleModel, VehicleParameters
 

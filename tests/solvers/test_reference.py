@@ -27,7 +27,8 @@ import pytest
 
 from railjoint import scenario
 from railjoint.results import summary as summaries
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint_vehicle.vehicle import VehicleModel
 
 REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "reference.json").read_text())

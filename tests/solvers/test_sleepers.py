@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import contract, cosim, monolithic
-from railjoint.solvers.slave import Slave
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import contract
+from railjoint.solvers.cosim import master as cosim
+from railjoint.solvers.cosim.slave import Slave
 from railjoint_track.track import (SleeperOverride, TrackModel, TrackParameters, parse_sleepers,
                                    sleeper_text)
 

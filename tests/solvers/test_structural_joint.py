@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint_track.track import TrackModel, TrackParameters, check_track_parameters
 
 REFERENCE = json.loads((Path(__file__).parents[1] / "data" / "defaults_reference.json").read_text())

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint.results.peaks import wheel_peaks
 
 #: The leading wheel starts 0.8 m before the joint centre; its P2 window and margin end at 53.8 ms.

@@ -6,9 +6,9 @@ from conftest import EXAMPLE, build_user_fmu
 
 from railjoint import cli, scenario
 from railjoint.results import summary as results
-from railjoint.solvers import cosim
+from railjoint.solvers.cosim import master as cosim
 from railjoint.tools import fmucheck
-from railjoint.solvers.slave import ContractError
+from railjoint.solvers.cosim.slave import ContractError
 
 SHORT = ["simulation.duration=0.02", "vehicle.start_position=26.9"]  # crosses the joint at 27.3 m
 

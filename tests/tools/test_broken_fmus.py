@@ -7,8 +7,8 @@ import pytest
 
 from railjoint.tools import build, fmucheck
 from railjoint import cli
-from railjoint.solvers import contract
-from railjoint.solvers.slave import ContractError, Slave
+from railjoint.solvers.cosim import contract
+from railjoint.solvers.cosim.slave import ContractError, Slave
 
 SHORT = ["--set", "vehicle.start_position=26.3", "--set", "simulation.duration=0.01", "--quiet"]
 

@@ -30,9 +30,9 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import cosim
+from railjoint.solvers.cosim import master as cosim
 from railjoint.tools import ssp
-from railjoint.solvers.contract import REQUIRED
+from railjoint.solvers.cosim.contract import REQUIRED
 
 SHORT = ["vehicle.start_position=26.9", "simulation.duration=0.03",
          'simulation.coupling="explicit"']

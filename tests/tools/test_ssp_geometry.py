@@ -43,7 +43,7 @@ def test_measured_profile_travels_in_the_ssv(measured_package):
 def test_tools_run_the_measured_profile_package_as_the_master(tool, fmus, measured_package):
     """libcosim and ecos read the String/Boolean/Integer parameters from the SSV: their forces
     equal the master's Jacobi coupling on the same scenario (as tests/tools/test_ssp.py for the dip)."""
-    from railjoint.solvers import cosim
+    from railjoint.solvers.cosim import master as cosim
     from test_ssp import STEP, TOOLS, _steps
     s, package = measured_package
     forces = TOOLS[tool](package, STEP, _steps(s))

@@ -9,8 +9,8 @@ import math
 from railjoint_contact.geometry import RailProfile, profile_text, read_profile
 from railjoint_track.track import sleeper_text
 
-from ..errors import ContractError
-from ..scenario import DEFAULTS, TRACK_CHOICE, has_structural_joint, track_length
+from ...errors import ContractError
+from ...scenario import DEFAULTS, TRACK_CHOICE, has_structural_joint, track_length
 
 VEHICLE = {
     "input": ("F1", "F2"),

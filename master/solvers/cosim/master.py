@@ -36,11 +36,11 @@ import numpy as np
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
 from .coupling import SCHEMES
-from .. import schedule
-from ..helpers import PROGRESS_EVERY, progress_bar
-from ..errors import ContractError, SlaveError
-from ..results.run import COLUMNS, FORCES, RunResult
-from ..scenario import track_fmu
+from ... import schedule
+from ...helpers import PROGRESS_EVERY, progress_bar
+from ...errors import ContractError, SlaveError
+from ...results.run import COLUMNS, FORCES, RunResult
+from ...scenario import track_fmu
 from .slave import Slave
 
 KINDS = ("vehicle", "track", "contact")

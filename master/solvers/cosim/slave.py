@@ -25,7 +25,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy import calloc, free
 from fmpy.logging import addLoggerProxy
 
-from ..errors import ContractError, SlaveError  # noqa: F401  (raised here, imported from here)
+from ...errors import ContractError, SlaveError  # noqa: F401  (raised here, imported from here)
 
 #: Log messages kept per instance (the latest): an FMU that logs every step must not grow them.
 MESSAGES_KEPT = 50
