@@ -1,22 +1,31 @@
-"""The co-simulation's coupling schemes, one object each with ``step(n, t, h)`` and ``advance``.
+"""The co-simulation's coupling schemes, one object each with ``step(n, t)`` and ``advance``.
 
-Each scheme advances the :class:`~railjoint.solvers.cosim.CoupledFmus` over macro step ``n``
-(``[t, t + h]``; ``n`` steps taken before it) and returns the end time, the contact forces there
-and the number of coupling iterations it took; ``advance(start, stop, h, data, iterations,
-shift)`` runs steps ``start .. stop - 1``, step ``n`` from ``t = (n + shift) h``, and records one
-row per step (:meth:`Scheme.advance`).  ``shift`` is 0 for a run in one
-step size; after a coarse approach (:mod:`railjoint.schedule`) it puts the fine steps' times on
-their grid.
+Each scheme advances the :class:`~.master.CoupledFmus` over macro step ``n`` (``[t, t + h]``;
+``n`` steps taken before it, ``h`` set by ``start_phase``): it puts the forces to apply into the
+exchange buffer (:data:`EXCHANGE`), makes the prebuilt FMI calls of one evaluation and returns
+the number of coupling iterations it took, the contact forces of the end of the step left in
+the buffer; ``advance(start, stop, h, iterations, shift)`` runs steps ``start .. stop - 1``,
+step ``n`` from ``t = (n + shift) h``, and records one row per step (:meth:`Scheme.advance`).
+``shift`` is 0 for a run in one step size; after a coarse approach (:mod:`railjoint.schedule`)
+it puts the fine steps' times on their grid.
 
 - :class:`Iterative`: save both states, predict the forces, step, evaluate the contact, restore
   and repeat (IQN-ILS or Aitken accelerated) until ``max |F~ - F| <= tolerance * P0``;
 - :class:`Explicit`: one pass with the forces of the previous communication point;
 - :class:`Jacobi`: all FMUs in parallel from the previous point's values (as generic FMI tools).
 """
-import numpy as np
-
 from ...errors import ContractError, CouplingError
 from .acceleration import accelerator
+
+TRACK_OUTPUTS = ("zr1", "zr2", "z_rail_mon", "a_rail_mon", "z_sleeper_mon", "a_sleeper_mon")
+#: The values exchanged in one coupling evaluation, in the one buffer they live in: each FMU
+#: reads its inputs from and writes its outputs to a contiguous run of it (``applied_F``: the
+#: forces vehicle and track step with; ``F``: the contact's; the load monitors stay NaN for a
+#: track FMU without them; ``time`` is set per recorded row).
+EXCHANGE = ("applied_F1", "applied_F2", "x1", "x2", "zw1", "zw2", *TRACK_OUTPUTS, "pad_force_mon",
+            "support_force_mon", "F1", "F2", "irr1", "irr2", "time")
+SLOT = {name: i for i, name in enumerate(EXCHANGE)}
+APPLIED_F1, APPLIED_F2, F1, F2 = (SLOT[name] for name in ("applied_F1", "applied_F2", "F1", "F2"))
 
 
 def predict_force(oldest: float, previous: float, last: float, accepted: int) -> float:
@@ -37,28 +46,38 @@ def predict_force(oldest: float, previous: float, last: float, accepted: int) ->
 class Scheme:
     """What the schemes share: the time loop over a range of steps."""
 
-    def start_phase(self, n: int) -> None:
-        """A new step size from macro step ``n`` on (:mod:`railjoint.schedule`): nothing to forget
-        for a scheme with no memory of earlier steps."""
+    def __init__(self, system):
+        self.system, self.buffer = system, system.buffer
+        self.run = system.run  # the FMI calls' runner (:func:`.slave.run_calls`): no fmpy import here
 
-    def advance(self, start: int, stop: int, h: float, data, iterations, shift: int = 0) -> None:
+    def start_phase(self, n: int, h: float) -> None:
+        """Macro steps of ``h`` from step ``n`` on (:mod:`railjoint.schedule`)."""
+        self.system.step_size.value = h
+
+    def advance(self, start: int, stop: int, h: float, iterations, shift: int = 0) -> None:
         """Macro steps ``start .. stop - 1`` (step ``n`` from ``t = (n + shift) h``): step ``n``'s
-        iterations into ``iterations[n]``, its :meth:`~railjoint.solvers.cosim.CoupledFmus.row`
-        into ``data[n + 1]``."""
+        iterations into ``iterations[n]``, its row recorded
+        (:meth:`~.master.CoupledFmus.record`)."""
+        step, record = self.step, self.system.record
         for n in range(start, stop):
-            time, forces, iterations[n] = self.step(n, (n + shift) * h, h)
-            data[n + 1] = self.system.row(time, forces)
+            t = (n + shift) * h
+            iterations[n] = step(n, t)
+            record(t + h)
 
 
 class Explicit(Scheme):
     """Step vehicle and track once with the forces of the last point: first order in h."""
 
     def __init__(self, system, first_forces, simulation: dict, p0: float):
-        self.system, self.forces = system, tuple(first_forces)
+        super().__init__(system)
+        self.evaluate = system.coupling_calls(may_roll_back=False)
 
-    def step(self, n: int, t: float, h: float):
-        self.forces = self.system.step(t, h, self.forces, may_roll_back=False)
-        return t + h, self.forces, 1
+    def step(self, n: int, t: float) -> int:
+        buffer = self.buffer
+        self.system.time.value = t
+        buffer[APPLIED_F1], buffer[APPLIED_F2] = buffer[F1], buffer[F2]
+        self.run(self.evaluate)
+        return 1
 
 
 class Jacobi(Scheme):
@@ -67,20 +86,17 @@ class Jacobi(Scheme):
     positions at ``t_k``."""
 
     def __init__(self, system, first_forces, simulation: dict, p0: float):
-        self.system = system
+        super().__init__(system)
+        self.evaluate = system.coupling_calls(may_roll_back=False, parallel=True)
         self.applied = self.current = tuple(first_forces)  # forces of the states at t_{k-1}, t_k
 
-    def step(self, n: int, t: float, h: float):
-        system = self.system
-        x1, x2 = system.vehicle_outputs.values[:2]
-        system.vehicle_forces.set(self.applied)
-        system.vehicle.do_step(t, h, False)
-        system.track_inputs.set((x1, x2, self.applied[0], self.applied[1]))
-        system.track.do_step(t, h, False)
-        system.vehicle_outputs.get()
-        system.track_outputs.get()
-        self.applied, self.current = self.current, tuple(system.evaluate_contact())
-        return t + h, self.current, 1
+    def step(self, n: int, t: float) -> int:
+        buffer = self.buffer
+        self.system.time.value = t
+        buffer[APPLIED_F1], buffer[APPLIED_F2] = self.applied
+        self.run(self.evaluate)
+        self.applied, self.current = self.current, (buffer[F1], buffer[F2])
+        return 1
 
 
 class Iterative(Scheme):
@@ -91,68 +107,69 @@ class Iterative(Scheme):
             if not slave.can_roll_back:
                 raise ContractError(f"{slave.label} FMU cannot get and set its state, which iterative "
                                     f'coupling needs; use simulation.coupling = "explicit"')
-        self.system = system
+        super().__init__(system)
         self.tolerance = simulation["tolerance"] * p0
         self.max_iterations = simulation["max_iterations"]
         self.acceleration = accelerator(simulation["acceleration"])
-        #: the last three accepted forces (rows, newest last; columns: wheels)
-        self.accepted = np.array([tuple(first_forces)] * 3, dtype=float)
+        #: the last three accepted forces (newest last), each ``(F1, F2)``
+        self.accepted = (tuple(first_forces),) * 3
         self.simulation = simulation
         self.phase_start = 0  # the macro step the current step size started at
+        self.evaluate = system.coupling_calls(may_roll_back=True)
+        # (vehicle, track) pairs of the state calls: save, restore, free
+        self.saves, self.restores, self.frees = zip(system.vehicle.state_calls(), system.track.state_calls())
 
-    def start_phase(self, n: int) -> None:
+    def start_phase(self, n: int, h: float) -> None:
         """A new step size from macro step ``n`` on: the predictor counts the accepted steps from
         there (the last accepted force is the new phase's start value, so its extrapolation
         uses only points one new step apart), and the accelerator forgets the secant columns of
         the old step size (IQN-ILS reuses those of the last accepted steps: a Jacobian of a step
         of H is a poor one for h, measured up to non-convergence at H = 5e-3 s)."""
+        super().start_phase(n, h)
         self.phase_start = n
         if n:
             self.acceleration = accelerator(self.simulation["acceleration"])
 
-    def step(self, n: int, t: float, h: float):
-        """Macro step ``n`` over ``[t, t + h]``: save both states, predict, the first iterate,
-        then :meth:`finish`."""
-        saved = self.system.vehicle.save(), self.system.track.save()
+    def step(self, n: int, t: float) -> int:
+        """Macro step ``n`` over ``[t, t + h]``: save both states, apply the predicted forces
+        ``F``, evaluate ``F~ = H(F)``; while ``max |F~ - F| > tolerance``, restore, accelerate
+        and repeat; free the saved states and accept; returns the iterations."""
+        buffer = self.buffer
+        self.system.time.value = t
+        self.run(self.saves)
         forces = self.predict(n)
-        return self.finish(n, t, h, saved, forces, self.system.step(t, h, forces, may_roll_back=True))
-
-    def finish(self, n: int, t: float, h: float, saved, forces, result):
-        """Macro step ``n`` over ``[t, t + h]`` from its first iterate (``result = H(forces)``,
-        states ``saved``): restore, accelerate and repeat until ``max |F~ - F| <= tolerance``,
-        then free the saved states and accept; returns the end time, the forces and the
-        iterations."""
-        vehicle, track = self.system.vehicle, self.system.track
-        self.acceleration.start_step()
-        f1, f2 = result
+        buffer[APPLIED_F1], buffer[APPLIED_F2] = forces
+        self.run(self.evaluate)
+        f1, f2 = buffer[F1], buffer[F2]
         residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))
         k = 1
         while not residual <= self.tolerance:
+            if k == 1:  # the accelerator's step starts with its first use (the same columns)
+                self.acceleration.start_step()
             forces = self.acceleration.next(forces, (f1, f2))
             if k == self.max_iterations:
                 raise CouplingError(
-                    f"coupling did not converge at t = {t + h:.6g} s: contact force residual "
-                    f"{residual:.4g} N after {self.max_iterations} iterations (tolerance "
-                    f"{self.tolerance:.4g} N = simulation.tolerance x static wheel load); raise "
-                    f"simulation.max_iterations or reduce simulation.step")
-            vehicle.restore(saved[0])
-            track.restore(saved[1])
-            f1, f2 = self.system.step(t, h, forces, may_roll_back=True)
+                    f"coupling did not converge at t = {t + self.system.step_size.value:.6g} s: "
+                    f"contact force residual {residual:.4g} N after {self.max_iterations} "
+                    f"iterations (tolerance {self.tolerance:.4g} N = simulation.tolerance x static "
+                    f"wheel load); raise simulation.max_iterations or reduce simulation.step")
+            self.run(self.restores)
+            buffer[APPLIED_F1], buffer[APPLIED_F2] = forces
+            self.run(self.evaluate)
+            f1, f2 = buffer[F1], buffer[F2]
             residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))
             k += 1
-        vehicle.discard(saved[0])
-        track.discard(saved[1])
-        self.accepted[:2] = self.accepted[1:]
-        self.accepted[2] = f1, f2
-        return t + h, (f1, f2), k
+        self.run(self.frees)
+        self.accepted = (self.accepted[1], self.accepted[2], (f1, f2))
+        return k
 
     def predict(self, n: int) -> tuple:
         """Both wheels' forces at the end of macro step ``n`` extrapolated from the last three
-        accepted ones (:func:`railjoint.helpers.predict_force`; ``n - phase_start`` steps
-        accepted at this step size so far)."""
-        (a1, a2), (b1, b2), (c1, c2) = self.accepted.tolist()
+        accepted ones (:func:`predict_force`; ``n - phase_start`` steps accepted at this step
+        size so far)."""
+        (a1, a2), (b1, b2), (c1, c2) = self.accepted
         accepted = n - self.phase_start
-        return (predict_force(a1, b1, c1, accepted), predict_force(a2, b2, c2, accepted))
+        return predict_force(a1, b1, c1, accepted), predict_force(a2, b2, c2, accepted)
 
 
 #: The schemes by ``simulation.coupling``.

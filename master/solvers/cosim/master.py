@@ -22,7 +22,7 @@ the track the wheel positions at ``t_k``.  The force arrives ``2h`` after its st
 later than in the explicit scheme, which makes P1 come out high (README, "Other FMI tools",
 gives the measured numbers).  For comparing with such tools, not for results.
 
-The schemes are objects with ``step(n, h)`` and ``advance`` in :mod:`railjoint.solvers.coupling`.
+The schemes are objects with ``step(n, t)`` and ``advance`` in :mod:`.coupling`.
 
 Initialization puts the coupled system in static equilibrium under gravity at t = 0: the track
 deflects under the static wheel loads ``P0`` (from the vehicle FMU), the wheels sit
@@ -31,42 +31,68 @@ starts in equilibrium above them.
 """
 import time as clock
 from contextlib import contextmanager
+from ctypes import c_double
 
 import numpy as np
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
-from .coupling import SCHEMES
+from .coupling import EXCHANGE, SCHEMES, SLOT, TRACK_OUTPUTS
 from ... import schedule
 from ...helpers import PROGRESS_EVERY, progress_bar
 from ...errors import ContractError, SlaveError
 from ...results.run import COLUMNS, FORCES, RunResult
 from ...scenario import track_fmu
-from .slave import Slave
+from .slave import Slave, run_calls
 
 KINDS = ("vehicle", "track", "contact")
-TRACK_OUTPUTS = ("zr1", "zr2", "z_rail_mon", "a_rail_mon", "z_sleeper_mon", "a_sleeper_mon")
-#: The track FMU's running maxima of the loads (:data:`railjoint.solvers.contract.TRACK_LOAD_OUTPUTS`).
+#: The track FMU's running maxima of the loads (:data:`.contract.TRACK_LOAD_OUTPUTS`).
 TRACK_PEAKS = ("max_pad_force", "max_pad_force_sleeper", "max_support_force",
                "max_support_force_sleeper")
+#: The exchange buffer's slots of a time-series row (:data:`COLUMNS`).
+ROW = [SLOT[name] for name in COLUMNS]
 
 
 class CoupledFmus:
-    """The three slaves with the batched transfers of one coupling evaluation."""
+    """The three slaves and the prebuilt FMI calls of one coupling evaluation on one buffer."""
+
+    run = staticmethod(run_calls)
 
     def __init__(self, slaves: dict):
         self.vehicle, self.track, self.contact = (slaves[k] for k in KINDS)
-        self.vehicle_forces = self.vehicle.batch(("F1", "F2"))
-        self.vehicle_outputs = self.vehicle.batch(("x1", "x2", "zw1", "zw2"))
-        self.track_inputs = self.track.batch(("x1", "x2", "F1", "F2"))
+        self.buffer = (c_double * len(EXCHANGE))(*[np.nan] * len(EXCHANGE))
+        batch = self._batch
+        self.vehicle_forces = batch(self.vehicle, ("F1", "F2"), "applied_F1")
+        self.vehicle_outputs = batch(self.vehicle, ("x1", "x2", "zw1", "zw2"), "x1")
+        self.track_inputs = batch(self.track, ("F1", "F2", "x1", "x2"), "applied_F1")
         #: the optional load outputs this track FMU has (a user's may lack them: NaN columns)
         self.has_loads = all(name in self.track.variables for name in TRACK_LOAD_OUTPUTS)
         loads = ("pad_force_mon", "support_force_mon") if self.has_loads else ()
-        self.track_outputs = self.track.batch(TRACK_OUTPUTS + loads)
+        self.track_outputs = batch(self.track, TRACK_OUTPUTS + loads, "zr1")
         self.track_peaks = self.track.batch(TRACK_PEAKS) if self.has_loads else None
-        self.contact_inputs = self.contact.batch(("x1", "x2", "zw1", "zw2", "zr1", "zr2"))
-        self.contact_forces = self.contact.batch(("F1", "F2", "irr1", "irr2"))
+        self.contact_inputs = batch(self.contact, ("x1", "x2", "zw1", "zw2", "zr1", "zr2"), "x1")
+        self.contact_forces = batch(self.contact, ("F1", "F2", "irr1", "irr2"), "F1")
+        #: the start time and size of the macro step the calls below take (set before them)
+        self.time, self.step_size = c_double(), c_double()
+        self.rows = []
 
-    def initialize(self, scenario: dict, start: float, stop: float) -> tuple[float, np.ndarray]:
+    def _batch(self, slave, names, first: str):
+        return slave.batch(names, self.buffer, SLOT[first])
+
+    def coupling_calls(self, may_roll_back: bool, parallel: bool = False) -> tuple:
+        """The calls of one evaluation ``H(F)`` with the applied forces in the buffer: vehicle
+        and track step in turn (the track with the vehicle's new positions), or, ``parallel``,
+        both from the values of the last point; then the contact evaluates."""
+        steps = [slave.step_call(self.time, self.step_size, may_roll_back)
+                 for slave in (self.vehicle, self.track)]
+        writes = (self.vehicle_forces.write, self.track_inputs.write)
+        reads = (self.vehicle_outputs.read, self.track_outputs.read)
+        if parallel:
+            order = (writes[0], steps[0], writes[1], steps[1], *reads)
+        else:
+            order = (writes[0], steps[0], reads[0], writes[1], steps[1], reads[1])
+        return (*order, self.contact_inputs.write, self.contact_forces.read)
+
+    def initialize(self, scenario: dict, start: float, stop: float) -> tuple[float, tuple]:
         """Static equilibrium under gravity; returns ``P0`` and the first time-series row."""
         for kind, slave in zip(KINDS, (self.vehicle, self.track, self.contact)):
             slave.set_parameters(parameters(kind, scenario, slave.variables))
@@ -74,7 +100,7 @@ class CoupledFmus:
         p0 = self.vehicle.batch(("static_wheel_load",)).get()[0]
         x1, x2 = self.vehicle.batch(("x1", "x2")).get()
         self.track.set_parameters({"initial_F1": p0, "initial_F2": p0})
-        self.track_inputs.set((x1, x2, p0, p0))
+        self.track_inputs.set((p0, p0, x1, x2))
         self.track.exit_initialization()
         zr1, zr2 = self.track_outputs.get()[:2]
         self.contact_inputs.set((x1, x2, 0.0, 0.0, zr1, zr2))
@@ -86,33 +112,23 @@ class CoupledFmus:
         self.vehicle.exit_initialization()
         self.contact.exit_initialization()
         self.vehicle_outputs.get()
-        forces = self.evaluate_contact()
-        return p0, self.row(start, forces)
+        run_calls((self.contact_inputs.write, self.contact_forces.read))
+        self.record(start)
+        return p0, self.row(0)
 
-    def evaluate_contact(self):
-        """Feed the wheel and rail displacements last read to the contact FMU; its forces."""
-        x1, x2, zw1, zw2 = self.vehicle_outputs.values
-        zr1, zr2 = self.track_outputs.values[:2]
-        self.contact_inputs.set((x1, x2, zw1, zw2, zr1, zr2))
-        return self.contact_forces.get()[:2]
+    def record(self, time: float) -> None:
+        """Keep the buffer as the time-series row at ``time`` (:meth:`table`)."""
+        self.buffer[-1] = time
+        self.rows.append(bytes(self.buffer))
 
-    def step(self, time: float, step: float, forces, may_roll_back: bool):
-        """Step vehicle and track with end-of-step ``forces``; the contact forces that result."""
-        self.vehicle_forces.set(forces)
-        self.vehicle.do_step(time, step, may_roll_back)
-        x1, x2 = self.vehicle_outputs.get()[:2]
-        self.track_inputs.set((x1, x2, forces[0], forces[1]))
-        self.track.do_step(time, step, may_roll_back)
-        self.track_outputs.get()
-        return self.evaluate_contact()
+    def row(self, n: int) -> tuple:
+        """Row ``n`` recorded, in :data:`COLUMNS` order."""
+        values = np.frombuffer(self.rows[n])
+        return tuple(values[ROW].tolist())
 
-    def row(self, time: float, forces) -> tuple:
-        """One time-series row in ``COLUMNS`` order from the latest outputs."""
-        x1, x2, zw1, zw2 = self.vehicle_outputs.values
-        zr1, zr2, *monitors = self.track_outputs.values
-        loads = () if self.has_loads else (np.nan, np.nan)
-        irr1, irr2 = self.contact_forces.values[2:]
-        return (time, x1, x2, forces[0], forces[1], zw1, zw2, zr1, zr2, *monitors, *loads, irr1, irr2)
+    def table(self) -> np.ndarray:
+        """The rows recorded, one per communication point, columns in :data:`COLUMNS` order."""
+        return np.frombuffer(b"".join(self.rows)).reshape(len(self.rows), len(EXCHANGE))[:, ROW]
 
     def peaks(self) -> dict | None:
         """The track's running maxima (:data:`TRACK_PEAKS`) now, None without them."""
@@ -135,13 +151,14 @@ def fmu_files(scenario: dict, fmus: dict) -> dict:
 
 
 @contextmanager
-def coupled(files: dict):
+def coupled(files: dict, timer=None):
     """The three slaves of ``files`` (``{kind: path}``) as :class:`CoupledFmus`; on leaving,
-    each is terminated and freed, except one that failed fatally (see :meth:`Slave.close`)."""
+    each is terminated and freed, except one that failed fatally (see :meth:`Slave.close`).
+    ``timer`` (an object with ``wrap(function, label)``) times each FMI call of the loop."""
     slaves, failed = {}, None
     try:
         for kind in KINDS:
-            slaves[kind] = Slave(files[kind], kind, REQUIRED[kind])
+            slaves[kind] = Slave(files[kind], kind, REQUIRED[kind], timer)
         yield CoupledFmus(slaves)
     except SlaveError as error:
         failed = error.label
@@ -151,13 +168,18 @@ def coupled(files: dict):
             slave.close(failed=(kind == failed))
 
 
-def run(scenario: dict, fmus: dict, progress: bool = True) -> RunResult:
-    """Run the scenario's co-simulation with the built FMUs ``fmus`` (``{name: path}``)."""
-    with coupled(fmu_files(scenario, fmus)) as system:
-        return _simulate(system, scenario, progress)
+def run(scenario: dict, fmus: dict, progress: bool = True, timer=None) -> RunResult:
+    """Run the scenario's co-simulation with the built FMUs ``fmus`` (``{name: path}``).
+
+    ``timer``, an object with ``wrap(function, label) -> function``, times each FMI call of the
+    loop (labels ``"<kind> <call>"``, e.g. ``"track DoStep"``) and the loop (``"loop"``): the
+    functions are wrapped once, before the loop, so a run without it pays nothing.
+    """
+    with coupled(fmu_files(scenario, fmus), timer) as system:
+        return _simulate(system, scenario, progress, timer)
 
 
-def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
+def _simulate(system: CoupledFmus, scenario: dict, progress: bool, timer) -> RunResult:
     sim = scenario["simulation"]
     h = sim["step"]
     phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
@@ -166,15 +188,15 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
         _check_variable_step(system)
     started = clock.perf_counter()
     p0, first = system.initialize(scenario, 0.0, phases[-1][1] * h)
-    data = np.empty((steps + 1, len(COLUMNS)))
-    data[0] = first
     iterations = np.ones(steps, dtype=np.int32)
-    scheme = SCHEMES[sim["coupling"]](system, data[0, FORCES], sim, p0)
+    scheme = SCHEMES[sim["coupling"]](system, first[FORCES], sim, p0)
+    loop = _loop if timer is None else timer.wrap(_loop, "loop")
     bar = progress_bar(steps, progress)
     try:
-        _loop(scheme, data, iterations, phases, h, bar)
+        loop(scheme, iterations, phases, h, bar)
     finally:
         bar.close()
+    data = system.table()
     columns = {name: data[:, i] for i, name in enumerate(COLUMNS)}
     return RunResult(columns, iterations, p0, clock.perf_counter() - started, system.peaks())
 
@@ -189,19 +211,18 @@ def _check_variable_step(system: CoupledFmus) -> None:
                                 f"simulation.approach_step = 0")
 
 
-def _loop(scheme, data, iterations, phases, h: float, bar) -> None:
+def _loop(scheme, iterations, phases, h: float, bar) -> None:
     """The time loop over the ``phases`` of :func:`railjoint.schedule.boundaries` (``(first,
     last, stride)``: macro steps of ``stride h`` from ``first h`` to ``last h``), in chunks of
     :data:`~railjoint.helpers.PROGRESS_EVERY` macro steps of the coupling ``scheme``
-    (:meth:`~railjoint.solvers.coupling.Scheme.advance`: one output row per step); the bar moves,
-    and a compiled stretch returns to Python (Ctrl-C), after each chunk."""
+    (:meth:`~.coupling.Scheme.advance`: one output row per step); the bar moves after each."""
     done = 0
     for first, last, stride in phases:
         end = done + (last - first) // stride
         shift = first // stride - done  # macro step n starts at (n + shift) stride h = N h
-        scheme.start_phase(done)
+        scheme.start_phase(done, stride * h)
         for start in range(done, end, PROGRESS_EVERY):
             stop = min(start + PROGRESS_EVERY, end)
-            scheme.advance(start, stop, stride * h, data, iterations, shift)
+            scheme.advance(start, stop, stride * h, iterations, shift)
             bar.update(stop - start)
         done = end

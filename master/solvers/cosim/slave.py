@@ -15,7 +15,6 @@ import shutil
 import sys
 from ctypes import byref, c_double, c_int, c_size_t, c_void_p
 
-import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -119,7 +118,7 @@ def check_contract(model_description, required: dict[str, tuple[str, ...]], labe
 class Slave:
     """An instantiated FMU; ``label`` names it in errors (e.g. "track")."""
 
-    def __init__(self, path, label: str, required: dict[str, tuple[str, ...]]):
+    def __init__(self, path, label: str, required: dict[str, tuple[str, ...]], timer=None):
         self.label = label
         self.model_description = read_fmu_description(path, label)
         check_contract(self.model_description, required, label)
@@ -144,34 +143,51 @@ class Slave:
         self.component = self.fmu.component
         #: the component as a prebuilt ctypes argument (for the calls below)
         self.component_arg = c_void_p(self.component)
-        raw = self.fmu._functions
-        self._do_step, self._get_state = raw["fmi2DoStep"], raw["fmi2GetFMUstate"]
-        self._set_state, self._free_state = raw["fmi2SetFMUstate"], raw["fmi2FreeFMUstate"]
-        self.get_real, self.set_real = raw["fmi2GetReal"], raw["fmi2SetReal"]
         self._python_library = None
-        if built_by_pythonfmu(self.model_description):
-            self._bind_python_library()
+        self.functions = self._hot_functions()
+        if timer is not None:  # bench/table1.py's breakdown: each call through timer.wrap
+            self.functions = {name: timer.wrap(function, f"{label} {name.removeprefix('fmi2')}")
+                              for name, function in self.functions.items()}
+        #: the slot of the state :meth:`state_calls` saves, restores and frees
+        self.state = fmi2FMUstate()
 
-    def _bind_python_library(self) -> None:
-        """The hot FMI functions of a pythonfmu FMU through ``ctypes.PyDLL``, without argtypes.
+    def _hot_functions(self) -> dict:
+        """The FMI functions of the time loop by name: fmpy's own (its ``CDLL``), or for a
+        pythonfmu FMU the same functions through ``ctypes.PyDLL``.
 
         A pythonfmu slave runs Python: through fmpy's ``CDLL`` every call releases the GIL and
         pythonfmu's C++ layer takes it back; through ``PyDLL`` the GIL stays held, and the calls
-        take prebuilt ctypes arguments (no argtypes conversion).  The same library (dlopen of
-        the same path: the same handle, released in :meth:`close`), the same functions: the
-        results are bit-identical.  Only for FMUs built by pythonfmu: a native FMU may call
-        back from another thread, which a held GIL would block.
+        take prebuilt ctypes arguments (no argtypes conversion), about half the cost per call.
+        fmpy offers no public way to either (its ``FMU2Slave`` methods convert their arguments
+        at every call).  The same library (dlopen of the same path: the same handle, released
+        in :meth:`close`), the same functions: the results are bit-identical.  Only for FMUs
+        built by pythonfmu: a native FMU may call back from another thread, which a held GIL
+        would block.
         """
-        library = ctypes.PyDLL(self.fmu.dll._name)
-        functions = []
-        for name in ("fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
-                     "fmi2GetReal", "fmi2SetReal"):
-            function = getattr(library, name)
+        names = ("fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+                 "fmi2GetReal", "fmi2SetReal")
+        if not built_by_pythonfmu(self.model_description):
+            return {name: getattr(self.fmu.dll, name) for name in names}
+        self._python_library = ctypes.PyDLL(self.fmu.dll._name)
+        functions = {name: getattr(self._python_library, name) for name in names}
+        for function in functions.values():
             function.restype = c_int
-            functions.append(function)
-        (self._do_step, self._get_state, self._set_state, self._free_state, self.get_real,
-         self.set_real) = functions
-        self._python_library = library
+        return functions
+
+    def calls(self, function: str, *args) -> tuple:
+        """One prebuilt call ``(function, args, slave, name)`` for :func:`run_calls`."""
+        return self.functions[function], (self.component_arg, *args), self, function
+
+    def step_call(self, time, step, may_roll_back: bool) -> tuple:
+        """``fmi2DoStep`` from ``time`` over ``step`` (``c_double`` objects the caller sets before
+        each call); ``may_roll_back`` passes noSetFMUStatePriorToCurrentPoint = false."""
+        return self.calls("fmi2DoStep", time, step, fmi2False if may_roll_back else fmi2True)
+
+    def state_calls(self) -> tuple:
+        """The calls that save the state into :attr:`state`, restore it and free it."""
+        return (self.calls("fmi2GetFMUstate", byref(self.state)),
+                self.calls("fmi2SetFMUstate", self.state),
+                self.calls("fmi2FreeFMUstate", byref(self.state)))
 
     def check(self, status: int, function: str) -> None:
         """Raise :class:`SlaveError` for a status worse than fmi2Warning; fatal from fmi2Error on."""
@@ -209,8 +225,8 @@ class Slave:
             else:
                 self._call(self.fmu.setReal, vr, [float(value)])
 
-    def batch(self, names) -> "Batch":
-        return Batch(self, names)
+    def batch(self, names, buffer=None, offset: int = 0) -> "Batch":
+        return Batch(self, names, buffer, offset)
 
     def setup(self, start_time: float, stop_time: float) -> None:
         self._call(self.fmu.setupExperiment, startTime=start_time, stopTime=stop_time)
@@ -221,21 +237,18 @@ class Slave:
 
     def do_step(self, time: float, step: float, may_roll_back: bool) -> None:
         """``fmi2DoStep``; ``may_roll_back`` passes noSetFMUStatePriorToCurrentPoint = false."""
-        status = self._do_step(self.component_arg, c_double(time), c_double(step),
-                               fmi2False if may_roll_back else fmi2True)
-        if status > fmi2Warning:
-            self.check(status, "fmi2DoStep")
+        run_calls((self.step_call(c_double(time), c_double(step), may_roll_back),))
 
     def save(self):
         state = fmi2FMUstate()
-        self.check(self._get_state(self.component_arg, byref(state)), "fmi2GetFMUstate")
+        run_calls((self.calls("fmi2GetFMUstate", byref(state)),))
         return state
 
     def restore(self, state) -> None:
-        self.check(self._set_state(self.component_arg, state), "fmi2SetFMUstate")
+        run_calls((self.calls("fmi2SetFMUstate", state),))
 
     def discard(self, state) -> None:
-        self.check(self._free_state(self.component_arg, byref(state)), "fmi2FreeFMUstate")
+        run_calls((self.calls("fmi2FreeFMUstate", byref(state)),))
 
     def close(self, failed: bool = False) -> None:
         """Terminate and free the instance, unless it failed fatally.
@@ -261,7 +274,7 @@ class Slave:
                 release_interpreter_state(self.fmu.dll)
 
     def _release_python_library(self) -> None:
-        """Drop the PyDLL handle of :meth:`_bind_python_library` (dlopen is reference counted;
+        """Drop the PyDLL handle of :meth:`_hot_functions` (dlopen is reference counted;
         an instance that failed keeps its library, and this handle, to the end)."""
         library, self._python_library = self._python_library, None
         if library is not None:
@@ -325,38 +338,42 @@ def mapped_fmu_libraries() -> list:
     return libraries
 
 
-class Batch:
-    """A fixed list of Real variables of one slave, read or written in one FMI call."""
+def run_calls(calls) -> None:
+    """Make the prebuilt FMI calls ``(function, args, slave, name)`` in order; :class:`SlaveError`
+    for a status worse than fmi2Warning."""
+    for function, args, slave, name in calls:
+        status = function(*args)
+        if status > fmi2Warning:
+            slave.check(status, name)
 
-    def __init__(self, slave: Slave, names):
+
+class Batch:
+    """A fixed list of Real variables of one slave, read or written in one FMI call.
+
+    The values live in ``buffer`` from index ``offset`` on when given (a ``c_double`` array that
+    other batches share: what one slave's read puts there another's write sends, with no copy
+    in Python), else in a buffer of their own.
+    """
+
+    def __init__(self, slave: Slave, names, buffer=None, offset: int = 0):
         missing = [n for n in names if n not in slave.variables]
         if missing:
             raise ContractError(f"{slave.label} FMU lacks {', '.join(missing)}")
-        self.slave = slave
         self.names = tuple(names)
-        self.size = len(self.names)
-        self._refs = (fmi2ValueReference * self.size)(*(slave.variables[n].valueReference for n in names))
-        self.values = (fmi2Real * self.size)()
-        self._size = c_size_t(self.size)  # prebuilt: the calls may have no argtypes (PyDLL)
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """The value references (uint32) and the values buffer (float64) as numpy arrays sharing
-        the ctypes buffers' memory: what a compiled caller writes there :meth:`get` and
-        :meth:`set` see, and the reverse."""
-        return np.ctypeslib.as_array(self._refs), np.ctypeslib.as_array(self.values)
+        size = len(self.names)
+        refs = (fmi2ValueReference * size)(*(slave.variables[n].valueReference for n in names))
+        kind = fmi2Real * size
+        self.values = kind() if buffer is None else kind.from_buffer(buffer, offset * ctypes.sizeof(fmi2Real))
+        # prebuilt arguments: the calls may have no argtypes (PyDLL)
+        self.read = slave.calls("fmi2GetReal", refs, c_size_t(size), self.values)
+        self.write = slave.calls("fmi2SetReal", refs, c_size_t(size), self.values)
 
     def get(self):
         """Read the variables into ``self.values`` (a ctypes array) and return it."""
-        slave = self.slave
-        status = slave.get_real(slave.component_arg, self._refs, self._size, self.values)
-        if status > fmi2Warning:  # checked inline: this is the hottest call of the loop
-            slave.check(status, "fmi2GetReal")
+        run_calls((self.read,))
         return self.values
 
     def set(self, values) -> None:
         """Write ``values`` (a sequence of floats, in ``names`` order)."""
         self.values[:] = values
-        slave = self.slave
-        status = slave.set_real(slave.component_arg, self._refs, self._size, self.values)
-        if status > fmi2Warning:
-            slave.check(status, "fmi2SetReal")
+        run_calls((self.write,))
