@@ -56,12 +56,12 @@ class Scheme:
 
     def advance(self, start: int, stop: int, h: float, iterations, shift: int = 0) -> None:
         """Macro steps ``start .. stop - 1`` (step ``n`` from ``t = (n + shift) h``): step ``n``'s
-        iterations into ``iterations[n]``, its row recorded
+        iterations appended to the list ``iterations``, its row recorded
         (:meth:`~.master.CoupledFmus.record`)."""
-        step, record = self.step, self.system.record
+        step, record, count = self.step, self.system.record, iterations.append
         for n in range(start, stop):
             t = (n + shift) * h
-            iterations[n] = step(n, t)
+            count(step(n, t))
             record(t + h)
 
 

@@ -188,7 +188,7 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool, timer) -> Run
         _check_variable_step(system)
     started = clock.perf_counter()
     p0, first = system.initialize(scenario, 0.0, phases[-1][1] * h)
-    iterations = np.ones(steps, dtype=np.int32)
+    iterations = []
     scheme = SCHEMES[sim["coupling"]](system, first[FORCES], sim, p0)
     loop = _loop if timer is None else timer.wrap(_loop, "loop")
     bar = progress_bar(steps, progress)
@@ -198,7 +198,7 @@ def _simulate(system: CoupledFmus, scenario: dict, progress: bool, timer) -> Run
         bar.close()
     data = system.table()
     columns = {name: data[:, i] for i, name in enumerate(COLUMNS)}
-    return RunResult(columns, iterations, p0, clock.perf_counter() - started, system.peaks())
+    return RunResult(columns, np.array(iterations, dtype=np.int32), p0, clock.perf_counter() - started, system.peaks())
 
 
 def _check_variable_step(system: CoupledFmus) -> None:
