@@ -4,8 +4,8 @@
 
 prints one JSON line ``{"case", "seconds", "per_step_us", ...}``.  :mod:`bench.compare` runs it
 with ``PYTHONPATH`` pointing at an exported commit or at the working tree, so the same driver
-times both; it imports the tree's modules by their current names (``railjoint.solvers``, ...)
-or, for a commit before the restructure, the old ones (``master.cosim``, ...).
+times both; it imports the tree's modules by their current names (``railjoint.solvers.cosim.master``,
+...) or, for an older commit, the names it had (``railjoint.solvers.cosim``, ``master.cosim``).
 
 Cases (the solver time is the solver's own ``RunResult.wall_time``: FMU loading and static
 start included, imports and writing results not):
@@ -32,14 +32,19 @@ from pathlib import Path
 
 
 def modules():
-    """``(scenario, cosim, monolithic, build)`` of the tree on sys.path."""
+    """``(scenario, cosim, monolithic, build)`` of the tree on sys.path (``cosim``: the module
+    with ``run``)."""
     try:
         from railjoint import scenario
         from railjoint.solvers import monolithic
-        from railjoint.solvers.cosim import master as cosim
         from railjoint.tools import build
     except ImportError:  # before the restructure
         from master import build, cosim, monolithic, scenario
+        return scenario, cosim, monolithic, build
+    try:
+        from railjoint.solvers.cosim import master as cosim
+    except ImportError:  # before master/solvers/cosim/ became a package
+        from railjoint.solvers import cosim
     return scenario, cosim, monolithic, build
 
 

@@ -3,8 +3,10 @@
 For ``elements_per_bay`` = 1..7 the default scenario runs once as the iterative FMU
 co-simulation and once monolithic (each timed as a whole run, FMU loading included, best of
 ``--repeat``), then once more as an instrumented co-simulation at ``--breakdown-elements`` that
-splits the time of a macro step into its FMI calls.  The timers are wrappers installed by this
-script only (``time.perf_counter_ns``); the product code carries none.
+splits the time of a macro step into its FMI calls: the master's ``timer`` hook
+(:func:`railjoint.solvers.cosim.master.run`) wraps each FMI function of the loop and the loop
+once, before it starts, in this script's timers (``time.perf_counter_ns``).  The physics per
+call beside it is timed on the models directly (``bench/cases.py`` track-step, vehicle-step).
 
     python bench/table1.py [--elements 1-7] [--repeat 3] [--duration S] [--out docs/benchmarks.md]
 """
@@ -22,27 +24,18 @@ import pythonfmu
 import scipy
 from compare import kept_block  # bench/compare.py, beside this script
 
+from cases import track_step_case, vehicle_step_case  # bench/cases.py, beside this script
+
 from railjoint import scenario
 from railjoint.results import summary as results
-from railjoint.solvers import cosim, fast_path, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint.tools import build
-from railjoint.solvers.cosim.slave import Slave
-from railjoint_track.track import TrackMesh, TrackModel
-from railjoint_vehicle.vehicle import VehicleModel
+from railjoint_track.track import TrackMesh
 
 #: Grossoni et al. (2015) Table 1, running time [s] per elements per bay; only the values the
 #: brief of issue 4 states for certain (the others are not reproduced here).
 PAPER_SECONDS = {1: 75.5, 4: 728.0, 7: 2315.1}
-
-#: Physics methods timed inside the FMUs (the slaves import the same modules as this process);
-#: those a version of the models lacks are left out.
-PHYSICS = tuple((cls, name, label) for cls, name, label in (
-    (TrackModel, "fmu_step", "track physics: TrackModel.fmu_step (the FMU's doStep, one compiled call)"),
-    (TrackModel, "step", "track physics: TrackModel.step"),
-    (TrackModel, "step_response", "track physics: TrackModel.step_response"),
-    (TrackModel, "_respond", "track physics: TrackModel._respond (force-free part, cached)"),
-    (VehicleModel, "step", "vehicle physics: VehicleModel.step")) if hasattr(cls, name))
-
 
 def machine() -> list[str]:
     """CPU, cores and the versions that matter, one line each."""
@@ -132,19 +125,6 @@ class Timers:
         return timed
 
 
-def _timed_slave_class(timers: Timers):
-    """A :class:`Slave` whose raw FMI functions go through ``timers``."""
-
-    class TimedSlave(Slave):
-        def __init__(self, path, label, required):
-            super().__init__(path, label, required)
-            for attribute, call in (("_do_step", "doStep"), ("get_real", "getReal"),
-                                    ("set_real", "setReal"), ("_get_state", "getFMUstate"),
-                                    ("_set_state", "setFMUstate"), ("_free_state", "freeFMUstate")):
-                setattr(self, attribute, timers.wrap(getattr(self, attribute), f"{label} {call}"))
-    return TimedSlave
-
-
 def _timer_overhead_ns(timers_class=Timers, samples=200_000) -> float:
     """What one timed call costs beyond the call itself [ns] (subtracted from the bookkeeping)."""
     def nothing(*args):
@@ -165,52 +145,33 @@ def _timer_overhead_ns(timers_class=Timers, samples=200_000) -> float:
 
 
 def breakdown(elements: int, fmus: dict, duration) -> dict:
-    """One instrumented co-simulation on the master's Python path (the compiled first-iterate
-    loop, :mod:`railjoint.solvers.fast_path`, switched off: its FMI calls bypass the timed
-    ``Slave`` functions): per-macro-step microseconds by FMI call and physics; and the coupling
-    loop's time per macro step of an uninstrumented run with the fast path (the default)."""
+    """One instrumented co-simulation (the master's ``timer`` hook): per-macro-step microseconds
+    by FMI call; the physics per call (:mod:`cases`); an uninstrumented run's solver time."""
     s = load(elements, duration)
-    fast = Timers()
-    saved_loop = cosim._loop
-    cosim._loop = fast.wrap(cosim._loop, "loop")
-    try:
-        cosim.run(s, fmus, progress=False)
-    finally:
-        cosim._loop = saved_loop
+    plain = cosim.run(s, fmus, progress=False)
     timers = Timers()
-    bind = fast_path.FirstIterates.bind
-    fast_path.FirstIterates.bind = classmethod(lambda cls, system: None)
-    saved = {"Slave": cosim.Slave, "_loop": cosim._loop}
-    originals = [(cls, name, getattr(cls, name)) for cls, name, _ in PHYSICS]
-    cosim.Slave = _timed_slave_class(timers)
-    cosim._loop = timers.wrap(cosim._loop, "loop")
-    for cls, name, label in PHYSICS:
-        setattr(cls, name, timers.wrap(getattr(cls, name), label))
-    try:
-        started = time.perf_counter()
-        result = cosim.run(s, fmus, progress=False)
-        total = time.perf_counter() - started
-    finally:
-        cosim.Slave, cosim._loop = saved["Slave"], saved["_loop"]
-        fast_path.FirstIterates.bind = bind
-        for cls, name, original in originals:
-            setattr(cls, name, original)
+    started = time.perf_counter()
+    result = cosim.run(s, fmus, progress=False, timer=timers)
+    total = time.perf_counter() - started
     steps = len(result.iterations)
+    models = argparse.Namespace(elements=elements, layers=2, beam="euler-bernoulli", steps=5000)
     return {"elements": elements, "steps": steps, "wall": total,
-            "fast_loop_us": fast.ns["loop"] / steps / 1e3,
+            "plain_us": plain.wall_time / steps * 1e6,
             "iterations": float(result.iterations.mean()),
+            "physics_us": {"track": track_step_case(models)["per_step_us"],
+                           "vehicle": vehicle_step_case(models)["per_step_us"]},
             "ns": timers.ns, "calls": timers.calls, "overhead_ns": _timer_overhead_ns()}
 
 
 #: Breakdown rows: label, the timer labels summed into it.
 GROUPS = (
-    ("vehicle doStep", ("vehicle doStep",)),
-    ("track doStep", ("track doStep",)),
-    ("contact setReal + getReal (evaluates the contact)", ("contact setReal", "contact getReal")),
-    ("vehicle, track setReal + getReal", ("vehicle setReal", "vehicle getReal",
-                                          "track setReal", "track getReal")),
+    ("vehicle doStep", ("vehicle DoStep",)),
+    ("track doStep", ("track DoStep",)),
+    ("contact setReal + getReal (evaluates the contact)", ("contact SetReal", "contact GetReal")),
+    ("vehicle, track setReal + getReal", ("vehicle SetReal", "vehicle GetReal",
+                                          "track SetReal", "track GetReal")),
     ("state save + restore + free", tuple(f"{kind} {call}" for kind in ("vehicle", "track")
-                                          for call in ("getFMUstate", "setFMUstate", "freeFMUstate"))),
+                                          for call in ("GetFMUstate", "SetFMUstate", "FreeFMUstate"))),
 )
 
 
@@ -224,25 +185,17 @@ def breakdown_rows(b: dict) -> list[tuple[str, float, float]]:
         fmi_ns += group_ns
         fmi_calls += group_calls
         rows.append((label, group_ns / steps / 1e3, group_calls / steps))
-        if label == "vehicle doStep":
-            rows.extend(_physics_rows(b, "vehicle physics"))
-        if label == "track doStep":
-            rows.extend(_physics_rows(b, "track physics"))
-    physics_calls = sum(calls.get(label, 0) for _, _, label in PHYSICS)
+        kind = label.split()[0]
+        if label.endswith("doStep"):
+            rows.append((f"- {kind} physics per call (bench/cases.py {kind}-step)",
+                         b["physics_us"][kind], float("nan")))
     # every timed call inflates the loop's time by the timer's own overhead: take it out
-    overhead = b["overhead_ns"] * (fmi_calls + physics_calls)
-    master_ns = ns["loop"] - fmi_ns - overhead
+    overhead = b["overhead_ns"] * fmi_calls
     rows.append(("master bookkeeping (coupling loop outside the FMI calls)",
-                 master_ns / steps / 1e3, float("nan")))
+                 (ns["loop"] - fmi_ns - overhead) / steps / 1e3, float("nan")))
     rows.append(("total coupling loop (timer overhead removed)",
                  (ns["loop"] - overhead) / steps / 1e3, float("nan")))
     return rows
-
-
-def _physics_rows(b, prefix):
-    return [(f"- of which {label.split(': ')[1]}", b["ns"][label] / b["steps"] / 1e3,
-             b["calls"][label] / b["steps"])
-            for _, _, label in PHYSICS if label.startswith(prefix) and b["calls"].get(label)]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -311,14 +264,12 @@ def report(rows: list[dict], b: dict | None, args, machine_lines: list[str]) -> 
         lines.append(f"| {r['elements']} | " + " | ".join(cells) + " |")
     if b is not None:
         lines += ["", f"## Co-simulation macro step at {b['elements']} elements per bay", "",
-                  f"One instrumented run on the master's Python path ({b['steps']} macro steps, "
-                  f"{b['iterations']:.2f} coupling iterations per step, {b['wall']:.2f} s with the "
-                  "timers; the compiled first-iterate loop, railjoint/solvers/fast_path.py, is off "
-                  "here, since its FMI calls bypass the timers: with it, the default, the coupling "
-                  f"loop takes {b['fast_loop_us']:.1f} us per macro step, uninstrumented). Each "
-                  "FMI call the master makes is timed by a wrapper around fmpy's ctypes function, so a row "
+                  f"One instrumented run ({b['steps']} macro steps, {b['iterations']:.2f} coupling "
+                  f"iterations per step, {b['wall']:.2f} s with the timers; {b['plain_us']:.1f} us "
+                  "per macro step without them, the whole solver). Each FMI call the master makes "
+                  "is timed through the master's timer hook, around the ctypes function, so a row "
                   "includes the pythonfmu C++/Python crossing and the slave's Python code; the "
-                  "'of which' rows time the physics methods inside the FMUs. The timers' own "
+                  "physics rows time the models' step alone. The timers' own "
                   f"cost ({b['overhead_ns']:.0f} ns a call, calibrated) is removed from the "
                   "master's share.", "",
                   "| part | us per macro step | calls per macro step |", "| --- | ---: | ---: |"]

@@ -25,7 +25,7 @@ TRACK_OUTPUTS = ("zr1", "zr2", "z_rail_mon", "a_rail_mon", "z_sleeper_mon", "a_s
 EXCHANGE = ("applied_F1", "applied_F2", "x1", "x2", "zw1", "zw2", *TRACK_OUTPUTS, "pad_force_mon",
             "support_force_mon", "F1", "F2", "irr1", "irr2", "time")
 SLOT = {name: i for i, name in enumerate(EXCHANGE)}
-APPLIED_F1, APPLIED_F2, F1, F2 = (SLOT[name] for name in ("applied_F1", "applied_F2", "F1", "F2"))
+APPLIED_F1, APPLIED_F2, F1, F2, TIME = (SLOT[name] for name in ("applied_F1", "applied_F2", "F1", "F2", "time"))
 
 
 def predict_force(oldest: float, previous: float, last: float, accepted: int) -> float:
@@ -56,13 +56,14 @@ class Scheme:
 
     def advance(self, start: int, stop: int, h: float, iterations, shift: int = 0) -> None:
         """Macro steps ``start .. stop - 1`` (step ``n`` from ``t = (n + shift) h``): step ``n``'s
-        iterations appended to the list ``iterations``, its row recorded
-        (:meth:`~.master.CoupledFmus.record`)."""
-        step, record, count = self.step, self.system.record, iterations.append
+        iterations appended to the list ``iterations``, its row recorded (the buffer at the end
+        of the step, as :meth:`~.master.CoupledFmus.record` does)."""
+        step, buffer, record, count = self.step, self.buffer, self.system.rows.append, iterations.append
         for n in range(start, stop):
             t = (n + shift) * h
             count(step(n, t))
-            record(t + h)
+            buffer[TIME] = t + h
+            record(bytes(buffer))
 
 
 class Explicit(Scheme):
@@ -117,7 +118,8 @@ class Iterative(Scheme):
         self.phase_start = 0  # the macro step the current step size started at
         self.evaluate = system.coupling_calls(may_roll_back=True)
         # (vehicle, track) pairs of the state calls: save, restore, free
-        self.saves, self.restores, self.frees = zip(system.vehicle.state_calls(), system.track.state_calls())
+        saves, self.restores, self.frees = zip(system.vehicle.state_calls(), system.track.state_calls())
+        self.first = saves + self.evaluate  # save both states, then the first evaluation
 
     def start_phase(self, n: int, h: float) -> None:
         """A new step size from macro step ``n`` on: the predictor counts the accepted steps from
@@ -136,10 +138,9 @@ class Iterative(Scheme):
         and repeat; free the saved states and accept; returns the iterations."""
         buffer = self.buffer
         self.system.time.value = t
-        self.run(self.saves)
         forces = self.predict(n)
         buffer[APPLIED_F1], buffer[APPLIED_F2] = forces
-        self.run(self.evaluate)
+        self.run(self.first)
         f1, f2 = buffer[F1], buffer[F2]
         residual = max(abs(f1 - forces[0]), abs(f2 - forces[1]))
         k = 1

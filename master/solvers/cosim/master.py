@@ -118,7 +118,7 @@ class CoupledFmus:
 
     def record(self, time: float) -> None:
         """Keep the buffer as the time-series row at ``time`` (:meth:`table`)."""
-        self.buffer[-1] = time
+        self.buffer[SLOT["time"]] = time
         self.rows.append(bytes(self.buffer))
 
     def row(self, n: int) -> tuple:
