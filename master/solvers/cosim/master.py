@@ -22,7 +22,10 @@ the track the wheel positions at ``t_k``.  The force arrives ``2h`` after its st
 later than in the explicit scheme, which makes P1 come out high (README, "Other FMI tools",
 gives the measured numbers).  For comparing with such tools, not for results.
 
-The schemes are objects with ``step(n, t)`` and ``advance`` in :mod:`.coupling`.
+The schemes are objects with ``step(n, t)`` and ``advance`` in :mod:`.coupling`.  An evaluation
+is a fixed list of FMI calls with prebuilt arguments (:meth:`CoupledFmus.coupling_calls`) on one
+buffer of the exchanged values (:data:`.coupling.EXCHANGE`): each FMU's getReal writes where the
+next one's setReal reads, so the loop copies no value in Python; a row is the buffer's bytes.
 
 Initialization puts the coupled system in static equilibrium under gravity at t = 0: the track
 deflects under the static wheel loads ``P0`` (from the vehicle FMU), the wheels sit
