@@ -4,18 +4,21 @@ Each macro step solves ``F = H(F)``: ``H`` steps vehicle and track with the forc
 evaluates the contact.  Iterate ``k`` supplies ``x_k`` and gets ``xt_k = H(x_k)`` with the
 residual ``r_k = xt_k - x_k``; an accelerator returns the next ``x_{k+1}``.
 
-The interface holds two forces, so vectors are tuples of floats and the algebra is written out:
-numpy's per-call overhead would cost more than the arithmetic (this runs in the macro-step loop).
+The interface holds two forces, so vectors are tuples of floats and the algebra is written out
+with ``map`` over them: numpy's per-call overhead would cost more than the arithmetic (this runs
+in the macro-step loop).
 """
+from operator import mul, neg, sub
+
 import numpy as np
 
 
 def _dot(a, b) -> float:
-    return sum(p * q for p, q in zip(a, b))
+    return sum(map(mul, a, b))
 
 
 def _sub(a, b) -> tuple:
-    return tuple(p - q for p, q in zip(a, b))
+    return tuple(map(sub, a, b))
 
 
 class Aitken:
@@ -79,8 +82,8 @@ class IQNILS:
         if not v_columns:
             return tuple(p + self.initial_relaxation * q for p, q in zip(x, r))
         w_columns = self._w + [c for _, w in self._old for c in w]
-        c = least_squares(v_columns, tuple(-q for q in r))
-        return tuple(xt[i] + sum(ck * w[i] for ck, w in zip(c, w_columns)) for i in range(len(xt)))
+        c = least_squares(v_columns, tuple(map(neg, r)))
+        return tuple(p + _dot(c, row) for p, row in zip(xt, zip(*w_columns)))  # xt + W c
 
 
 def least_squares(columns, b, rcond: float = 1e-12) -> list:
@@ -91,9 +94,8 @@ def least_squares(columns, b, rcond: float = 1e-12) -> list:
     dependent columns) it falls back to :func:`numpy.linalg.lstsq`.
     """
     if len(b) == 2 and len(columns) >= 2:
-        g11 = sum(v[0] * v[0] for v in columns)
-        g12 = sum(v[0] * v[1] for v in columns)
-        g22 = sum(v[1] * v[1] for v in columns)
+        first, second = zip(*columns)  # the rows of V
+        g11, g12, g22 = _dot(first, first), _dot(first, second), _dot(second, second)
         det = g11 * g22 - g12 * g12
         if det > rcond * max(g11 * g22, 1e-300):
             y1 = (g22 * b[0] - g12 * b[1]) / det

@@ -59,11 +59,12 @@ class Scheme:
         iterations appended to the list ``iterations``, its row recorded (the buffer at the end
         of the step, as :meth:`~.master.CoupledFmus.record` does)."""
         step, buffer, record, count = self.step, self.buffer, self.system.rows.append, iterations.append
+        snapshot = memoryview(buffer).tobytes
         for n in range(start, stop):
             t = (n + shift) * h
             count(step(n, t))
             buffer[TIME] = t + h
-            record(bytes(buffer))
+            record(snapshot())
 
 
 class Explicit(Scheme):

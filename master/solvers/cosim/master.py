@@ -122,7 +122,7 @@ class CoupledFmus:
     def record(self, time: float) -> None:
         """Keep the buffer as the time-series row at ``time`` (:meth:`table`)."""
         self.buffer[SLOT["time"]] = time
-        self.rows.append(bytes(self.buffer))
+        self.rows.append(memoryview(self.buffer).tobytes())
 
     def row(self, n: int) -> tuple:
         """Row ``n`` recorded, in :data:`COLUMNS` order."""
