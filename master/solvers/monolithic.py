@@ -41,9 +41,10 @@ from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameter
 
 from .. import schedule
 from ..errors import ContactSolveError
-from ..helpers import predict_force, progress_bar, tick
+from ..helpers import progress_bar, tick
+from .cosim.coupling import predict_force
 from ..results.run import COLUMNS, FORCES, RunResult
-from .contract import rail_profile
+from .cosim.contract import rail_profile
 from ..scenario import track_parameters
 
 #: Newton stops when max |dF| <= NEWTON_TOLERANCE * P0 (quadratic convergence: the remaining

@@ -23,7 +23,7 @@ import numpy as np
 
 from railjoint_track import kernels
 
-from ..helpers import predict_force
+from .cosim.coupling import predict_force
 
 njit = numba.njit
 FASTMATH = kernels.FASTMATH

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.solvers import cosim, monolithic
+from railjoint.solvers import monolithic
+from railjoint.solvers.cosim import master as cosim
 from railjoint_track.model import TrackModel
 from railjoint_track.parameters import TrackParameters, check_track_parameters
 
