@@ -20,17 +20,19 @@ __all__ = ["load_scenario", "simulate", "run_study", "to_toml", "Result", "Railj
            "CouplingError"]
 
 
-def load_scenario(source=None, **sections) -> dict:
-    """A validated scenario: the defaults, updated from ``source`` (a TOML file path, a dict of
-    sections, or None) and then from keyword sections, e.g. ``joint={"depth": 0.001}``.
+def load_scenario(source=None, **sections):
+    """A validated, resolved, read-only scenario (:class:`railjoint.scenario.Scenario`): the
+    defaults, updated from ``source`` (a TOML file path, a scenario or dict of sections, or
+    None) and then from keyword sections, e.g. ``joint={"depth": 0.001}``.
 
     Raises :class:`ScenarioError` naming the key and the allowed range."""
     from . import scenario
     return scenario.load_any(source, sections)
 
 
-def simulate(scenario: dict, fmus: dict | None = None, progress: bool = False):
-    """Run ``scenario`` (from :func:`load_scenario`); a :class:`Result`.  See
+def simulate(scenario, fmus: dict | None = None, progress: bool = False):
+    """Run ``scenario`` (from :func:`load_scenario`; a dict is validated again, anything else
+    refused with a :class:`ScenarioError`); a :class:`Result`.  See
     :func:`railjoint.simulation.simulate`."""
     from .simulation import simulate as run
     return run(scenario, fmus=fmus, progress=progress)

@@ -251,7 +251,8 @@ def _prepare_run(args) -> tuple[dict, Path, dict | None]:
     """``railjoint run``'s scenario, its output folder (checked) and ``--fmu-dir``'s FMUs (or
     None: the build cache), with the modules of the run imported (its solver, the result
     writer)."""
-    from . import outputs, scenario, schedule, steplimits
+    from . import outputs, scenario
+    from .scenario import limits
     from .results import summary  # noqa: F401  (imported here, with the other modules)
     solver = [f'simulation.solver="{args.solver}"'] if args.solver else []
     s = scenario.load(args.scenario, args.set + solver)
@@ -260,10 +261,10 @@ def _prepare_run(args) -> tuple[dict, Path, dict | None]:
         raise OptionError(f"--out {out_dir} exists and is not a folder")
     outputs.check_folder(out_dir)
     fmus = _fmus_in(Path(args.fmu_dir)) if args.fmu_dir else None
-    estimate = steplimits.estimated_run_time(s)
-    if estimate > steplimits.ESTIMATE_SHOWN_ABOVE:
-        print(f"railjoint: {steplimits.degrees_of_freedom(s)} track DOFs x "
-              f"{schedule.macro_steps(s)} steps: expect about "
+    estimate = limits.estimated_run_time(s)
+    if estimate > limits.ESTIMATE_SHOWN_ABOVE:
+        print(f"railjoint: {limits.degrees_of_freedom(s)} track DOFs x "
+              f"{s.steps} steps: expect about "
               f"{estimate / 60:.1f} min", file=sys.stderr)
     solver_module(s)
     return s, out_dir, fmus

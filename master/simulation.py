@@ -49,14 +49,17 @@ class Result:
         return pandas.DataFrame(self.run.columns).set_index("time")
 
 
-def simulate(scenario: dict, fmus: dict | None = None, progress: bool = False) -> Result:
-    """Run a validated scenario (:func:`railjoint.load_scenario`) with its solver.
+def simulate(scenario, fmus: dict | None = None, progress: bool = False) -> Result:
+    """Run a loaded scenario (:func:`railjoint.load_scenario`) with its solver; a plain dict is
+    validated first (:func:`railjoint.scenario.require`), anything else is a ScenarioError.
 
     ``fmus``: ``{name: path}`` of built FMUs (:func:`railjoint.tools.build.ensure_fmus` names);
     default: the build cache (built on first use).  Raises an :class:`~railjoint.errors.InputError`
     for an FMU that breaks the contract, a :class:`~railjoint.errors.RunError` for a failed run.
     """
     from .results.summary import summarize
+    from .scenario import require, to_dict
+    scenario = require(scenario)
     solver = solver_module(scenario)
     if scenario["simulation"]["solver"] == "monolithic":
         run = solver.run(scenario, progress=progress)
@@ -65,7 +68,7 @@ def simulate(scenario: dict, fmus: dict | None = None, progress: bool = False) -
             from .tools.build import ensure_fmus
             fmus = ensure_fmus()
         run = solver.run(scenario, fmus, progress=progress)
-    return Result(run, scenario, summarize(run, scenario))
+    return Result(run, scenario, summarize(run, to_dict(scenario), scenario.warnings))
 
 
 def solver_module(scenario: dict):

@@ -17,8 +17,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from railjoint import cli, outputs, steplimits
-from railjoint.parameters import PARAMETERS
+from railjoint import cli, outputs
+from railjoint.scenario import limits as steplimits
+from railjoint.scenario.parameters import PARAMETERS
 from railjoint.results import summary as results
 
 SHORT = ["--set", "vehicle.start_position=26.3", "--set", "simulation.duration=0.02"]
@@ -131,7 +132,7 @@ def test_formulas_uses_the_runs_own_scenario(capsys, cwd):
     s = scenario.load(scenario.shipped("passenger"))
     wheel = {"P1": 2.0e5, "P2": 1.5e5, "force_before_kink": 9.0e4}
     (cwd / "r").mkdir()
-    (cwd / "r" / "summary.json").write_text(json.dumps({"wheels": [wheel, wheel], "scenario": s}))
+    (cwd / "r" / "summary.json").write_text(json.dumps({"wheels": [wheel, wheel], "scenario": scenario.to_dict(s)}))
     code, own, _ = _cli(capsys, "formulas", "--results", "r")
     code_default, default, _ = _cli(capsys, "formulas")
     p0 = ((s["vehicle"]["carbody_mass"] + s["vehicle"]["bogie_mass"]) / 2 + s["vehicle"]["wheelset_mass"]) * 9.81
@@ -214,13 +215,13 @@ def test_the_bounds_still_admit_the_cases_the_project_needs():
               ["joint.step_height=0.002", "contact.wheel_filter=true"],
               ['track.model="timoshenko"', "track.elements_per_bay=2", 'simulation.coupling="explicit"']]
     for sets in needed:
-        assert steplimits.problems(scenario.load(None, sets)) == [], sets
-    assert steplimits.problems(scenario.load(scenario.shipped("measured_joint"))) == []
+        assert scenario.load(None, sets).problems == (), sets
+    assert scenario.load(scenario.shipped("measured_joint")).problems == ()
     for depth, length in ((0.001, 0.25), (0.002, 0.5), (0.004, 1.0), (0.006, 1.5)):  # joint-shape study
         for speed in (60, 160):
             s = scenario.load(None, [f"joint.depth={depth}", f"joint.length={length}",
                                      f"vehicle.speed={speed / 3.6}"])
-            assert steplimits.problems(s) == []
+            assert s.problems == ()
 
 
 def test_the_limits_are_the_documented_numbers():

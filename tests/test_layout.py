@@ -9,10 +9,10 @@ import railjoint
 PACKAGE = Path(railjoint.__file__).resolve().parent
 #: Layers, bottom first; a module may import from its layer and the ones before it.
 LAYERS = [
-    {"errors", "interrupts", "helpers", "solvers", "results", "tools", "verify", "batch", "batch.studies",
-     "outputs"},
-    {"parameters", "results.peaks", "schedule"},
-    {"scenario", "formulas", "steplimits"},
+    {"errors", "interrupts", "atomic", "helpers", "solvers", "solvers.progress", "results", "tools", "verify",
+     "batch", "batch.studies", "outputs"},
+    {"scenario.parameters", "scenario.schedule", "scenario.limits", "results.peaks"},
+    {"scenario", "scenario.load", "formulas"},
     {"results.run", "verify.receptance"},
     {"solvers.acceleration", "solvers.slave", "solvers.contract", "solvers.coupling",
      "tools.build", "tools.hosts", "solvers.monolithic_loop", "results.figure"},

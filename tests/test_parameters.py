@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from railjoint import parameters, scenario
+from railjoint import scenario
+from railjoint.scenario import parameters
 from railjoint_track.track import TrackParameters
 from railjoint_vehicle.vehicle import VehicleParameters
 

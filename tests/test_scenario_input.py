@@ -11,7 +11,8 @@ pytest.importorskip("hypothesis", reason="the property tests need hypothesis (th
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from railjoint import cli, parameters, scenario  # noqa: E402
+from railjoint import cli, scenario  # noqa: E402
+from railjoint.scenario import parameters  # noqa: E402
 from railjoint.batch import studies  # noqa: E402
 from railjoint.errors import InputError  # noqa: E402
 
@@ -169,9 +170,10 @@ def test_any_toml_value_for_any_key_is_a_scenario_or_a_scenario_error(items):
         s = scenario.from_dict(data)
     except scenario.ScenarioError:
         return
-    scenario.validate(s)
+    assert scenario.from_dict(s) == s
+    plain = scenario.to_dict(s)
     for section, key in KEYS:
-        value, default = s[section][key], scenario.DEFAULTS[section][key]
+        value, default = plain[section][key], scenario.DEFAULTS[section][key]
         assert type(value) is type(default), (section, key, value)
         if isinstance(value, float):
             assert math.isfinite(value) or parameters.PARAMETERS[section][key].infinite

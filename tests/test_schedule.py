@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from railjoint import scenario, schedule
+from railjoint import scenario
+from railjoint.scenario import schedule
 from railjoint.errors import ScenarioError
 from railjoint.results.peaks import contact_loss, wheel_peaks
 from railjoint_contact.geometry import read_profile
@@ -15,30 +16,30 @@ def _scenario(*overrides):
 def test_off_by_default_one_phase_of_every_step():
     s = _scenario()
     assert s["simulation"]["approach_step"] == 0.0
-    assert schedule.boundaries(s) == [(0, 35000, 1)]
-    assert schedule.macro_steps(s) == 35000
+    assert list(s.phases) == [(0, 35000, 1)]
+    assert s.steps == 35000
 
 
 def test_phases_switch_10_ms_before_the_dip_on_the_fine_grid():
     s = _scenario("simulation.approach_step=1e-4")
-    (first, switch, k), (start, last, stride) = schedule.boundaries(s)
+    (first, switch, k), (start, last, stride) = s.phases
     h, v = s["simulation"]["step"], s["vehicle"]
     assert (first, k, start, last, stride) == (0, 5, switch, 35000, 1) and switch % 5 == 0
     dip = s["joint"]["position"] - 0.5 * s["joint"]["length"]
     reach = (dip - v["start_position"]) / v["speed"]  # the leading wheel at the dip's start [s]
     # the switch is the last approach boundary at least FINE_LEAD before the dip
     assert reach - schedule.FINE_LEAD - 5 * h < switch * h <= reach - schedule.FINE_LEAD
-    assert schedule.macro_steps(s) == switch // 5 + 35000 - switch
+    assert s.steps == switch // 5 + 35000 - switch
 
 
 def test_first_feature_of_a_measured_profile_a_step_and_a_hanging_sleeper():
     s = scenario.load(scenario.shipped("measured_joint"))
     positions = read_profile(s["joint"]["profile"])[0]
     assert s["contact"]["wheel_filter"]  # the shipped scenario filters: a wheel radius earlier
-    assert schedule.first_feature(s) == pytest.approx(s["joint"]["position"] + positions[0]
+    assert schedule.first_feature(s, s.profile) == pytest.approx(s["joint"]["position"] + positions[0]
                                                       - s["contact"]["wheel_radius"])
     hanging = _scenario("track.sleeper=[{index = 40, gap = 0.001}]")
-    assert schedule.first_feature(hanging) == pytest.approx(39 * 0.6)
+    assert schedule.first_feature(hanging, hanging.profile) == pytest.approx(39 * 0.6)
 
 
 @pytest.mark.parametrize("value, words", [
@@ -59,9 +60,9 @@ def test_refused_beyond_the_sleeper_passing_limit():
 
 def test_the_switch_is_never_after_the_joint_centre_and_leads_the_wheel_filter():
     s = _scenario("joint.depth=0", "joint.step_height=0.001", "contact.wheel_filter=true")
-    assert schedule.first_feature(s) == pytest.approx(27.3 - s["contact"]["wheel_radius"])
+    assert schedule.first_feature(s, s.profile) == pytest.approx(27.3 - s["contact"]["wheel_radius"])
     late = _scenario("contact.wheel_filter=false")
-    assert schedule.first_feature(late) == pytest.approx(27.3 - 0.25)
+    assert schedule.first_feature(late, late.profile) == pytest.approx(27.3 - 0.25)
 
 
 def test_peaks_are_not_read_from_coarse_samples():

@@ -1,7 +1,8 @@
 """Parallel, resumable sweeps: many scenarios ("cases"), one flat result row each.
 
-A case is a scenario dict: a full scenario (as :func:`railjoint.scenario.load` returns) or a partial
-one (``{"joint": {"depth": 0.001}}``), completed with the defaults and validated here.  Each case
+A case is a scenario: a full one (as :func:`railjoint.scenario.load` returns, or its dict) or a
+partial dict (``{"joint": {"depth": 0.001}}``), completed with the defaults and validated here
+(:func:`complete`, through :func:`railjoint.scenario.from_dict`).  Each case
 is keyed by :func:`scenario_key`, a hash of the full validated scenario and of the code version,
 and its row is written to ``out_dir/cases/<key>.json`` the moment it finishes; a rerun reuses the
 rows of finished cases, so an interrupted sweep resumes where it stopped.
@@ -49,6 +50,7 @@ import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import closing, contextmanager
+from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
 
@@ -56,7 +58,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import scenario
-from ..helpers import write_atomic
+from ..atomic import write_atomic
 from ..simulation import simulate
 from ..tools import build
 from .. import interrupts
@@ -91,10 +93,10 @@ def scenario_key(scenario: dict) -> str:
     """Stable key of a case: sha256 (hex) of the canonical JSON (sorted keys) of ``scenario`` and
     of :func:`code_version`.  Give it the full validated scenario (:func:`complete`), so that
     equal scenarios written differently (partial or full, ``1`` or ``1.0``) share a key."""
-    keyed = scenario
-    fmu = scenario.get("track", {}).get("fmu")  # a user track FMU: its contents, not its path
+    keyed = _to_dict(scenario)
+    fmu = keyed.get("track", {}).get("fmu")  # a user track FMU: its contents, not its path
     if fmu and Path(fmu).is_file():
-        keyed = {**scenario, "track": {**scenario["track"], "fmu": "sha256:" + _digest(Path(fmu))}}
+        keyed = {**keyed, "track": {**keyed["track"], "fmu": "sha256:" + _digest(Path(fmu))}}
     text = json.dumps({"code": code_version(), "scenario": keyed}, sort_keys=True,
                       separators=(",", ":"), default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -104,13 +106,18 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def complete(case: dict) -> dict:
+def complete(case) -> scenario.Scenario:
     """The full validated scenario of a case: the defaults updated with ``case`` (numpy scalars
     taken as plain numbers); raises :class:`railjoint.scenario.ScenarioError` as
     :func:`railjoint.scenario.load` does."""
-    if not isinstance(case, dict):
+    if not isinstance(case, Mapping):
         raise scenario.ScenarioError(f"a case must be a scenario dict, got {case!r}")
-    return scenario.from_dict(_plain(case), source="case")
+    return scenario.from_dict(_plain(_to_dict(case)), source="case")
+
+
+def _to_dict(case):
+    """A loaded scenario as its plain dict; anything else as it is."""
+    return scenario.to_dict(case) if isinstance(case, scenario.Scenario) else case
 
 
 def _plain(value):
@@ -196,6 +203,7 @@ def _failed_row(case, key: str, error: BaseException, wall_time: float | None = 
 def _scenario_columns(case, key: str) -> dict:
     """``name``, ``key`` and the ``section.key`` columns: the defaults overlaid with ``case``
     as given (for a case that does not validate, its raw values, so the row shows them)."""
+    case = _to_dict(case)
     case = case if isinstance(case, dict) else {"case": case}
     row = {"name": _jsonable(case.get("name", scenario.DEFAULTS["name"])), "key": key}
     for section in SECTIONS:
@@ -393,7 +401,7 @@ def _prepare(cases) -> tuple[list, dict, set]:
     keys, unique, invalid = [], {}, set()
     for case in cases:
         try:
-            case = complete(case)
+            case = scenario.to_dict(complete(case))  # plain: it travels to the workers
             key = scenario_key(case)
         except scenario.ScenarioError:
             key = scenario_key(_jsonable(case))
@@ -464,9 +472,7 @@ def warm_kernels(cases) -> None:
                 continue
             done.add(key)
             if solver == "monolithic":
-                short = json.loads(json.dumps(s))
-                short["simulation"]["duration"] = 2 * s["simulation"]["step"]
-                monolithic.run(short)
+                monolithic.run(scenario.load_any(s, {"simulation": {"duration": 2 * s["simulation"]["step"]}}))
             else:
                 track = TrackModel(params)
                 x = 0.5 * params.length

@@ -4,20 +4,20 @@ Everything is written into a temporary folder beside the target and then moved i
 by file, so a failed or interrupted run never leaves a half-written result.
 """
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
-from .. import steplimits
-from ..helpers import staged_folder
-from ..scenario import json_safe
+from ..atomic import staged_folder
 from .run import COLUMNS, RunResult
 from .figure import plot_contact_force
 from .peaks import wheel_peaks
 
 
-def summarize(result: RunResult, scenario: dict) -> dict:
-    """The ``summary.json`` content: static load, peaks per wheel, iterations, wall time."""
+def summarize(result: RunResult, scenario: dict, warnings=()) -> dict:
+    """The ``summary.json`` content: static load, peaks per wheel, iterations, wall time, the
+    ``warnings`` of the step limits the run breaks and the ``scenario`` (a plain dict)."""
     c = result.columns
     joint = scenario["joint"]["position"]
     wheels = [wheel_peaks(c["time"], c[f"F{j}"], c[f"x{j}"], joint, result.static_wheel_load)
@@ -29,7 +29,7 @@ def summarize(result: RunResult, scenario: dict) -> dict:
         "steps": int(len(c["time"]) - 1),
         "iterations": {"mean": float(result.iterations.mean()), "max": int(result.iterations.max())},
         "wall_time_s": result.wall_time,
-        "warnings": [] if scenario["simulation"]["check_step"] else steplimits.warnings(scenario),
+        "warnings": list(warnings),
         "scenario": scenario,
     }
 
@@ -62,11 +62,22 @@ def write(out_dir, result: RunResult, summary: dict, painter=None) -> Path:
             painter.paint(figure, result, summary)
         _write_csv(staging / "timeseries.csv", result)
         # JSON has no infinity: a rigid joint component's inf becomes null
-        (staging / "summary.json").write_text(json.dumps(json_safe(summary), indent=2,
+        (staging / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2,
                                                          allow_nan=True) + "\n")
         if painter is None or not painter.finish():
             plot_contact_force(figure, result, summary)
     return out_dir
+
+
+def _json_safe(value):
+    """``value`` with ``inf`` as None, for JSON (``null``: a rigid joint component)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and math.isinf(value):
+        return None
+    return value
 
 
 def _write_csv(path: Path, result: RunResult) -> None:

@@ -6,7 +6,7 @@ those it declares, and it is refused when the scenario sets one it lacks.
 """
 import math
 
-from railjoint_contact.geometry import RailProfile, profile_text, read_profile
+from railjoint_contact.geometry import RailProfile, profile_text
 from railjoint_track.track import sleeper_text
 
 from ..errors import ContractError
@@ -95,12 +95,11 @@ def joint_parameters(scenario: dict) -> dict:
 def contact_parameters(scenario: dict) -> dict:
     """The contact FMU's parameters: [contact] keys, ``joint.*``, ``irregularity.*`` and
     ``track_length``; ``joint.profile`` becomes the profile's points as one String (so that it
-    travels inside an SSP package), read from the CSV file the scenario names."""
+    travels inside an SSP package), the points the loaded scenario read (``scenario.profile``)."""
     values = dict(scenario["contact"])
     values.update({f"joint.{key}": value for key, value in scenario["joint"].items()
                    if key not in ("rotational_stiffness", "shear_stiffness")})  # the track's
-    path = values.get("joint.profile", "")
-    values["joint.profile"] = profile_text(read_profile(path)) if path else ""
+    values["joint.profile"] = profile_text(scenario.profile) if scenario.profile is not None else ""
     values.update({f"irregularity.{key}": value
                    for key, value in scenario.get("irregularity", {}).items()})
     values["track_length"] = track_length(scenario)

@@ -36,11 +36,10 @@ import numpy as np
 
 from .contract import REQUIRED, TRACK_LOAD_OUTPUTS, parameters
 from .coupling import SCHEMES
-from .. import schedule
-from ..helpers import PROGRESS_EVERY, progress_bar
 from ..errors import ContractError, SlaveError
 from ..results.run import COLUMNS, FORCES, RunResult
 from ..scenario import track_fmu
+from .progress import PROGRESS_EVERY, progress_bar
 from .slave import Slave
 
 KINDS = ("vehicle", "track", "contact")
@@ -160,8 +159,7 @@ def run(scenario: dict, fmus: dict, progress: bool = True) -> RunResult:
 def _simulate(system: CoupledFmus, scenario: dict, progress: bool) -> RunResult:
     sim = scenario["simulation"]
     h = sim["step"]
-    phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
-    steps = schedule.macro_steps(scenario)
+    phases, steps = scenario.phases, scenario.steps  # [(first, last, stride)] on the grid N h
     if len(phases) > 1:
         _check_variable_step(system)
     started = clock.perf_counter()
@@ -190,9 +188,9 @@ def _check_variable_step(system: CoupledFmus) -> None:
 
 
 def _loop(scheme, data, iterations, phases, h: float, bar) -> None:
-    """The time loop over the ``phases`` of :func:`railjoint.schedule.boundaries` (``(first,
+    """The time loop over the ``phases`` of :func:`railjoint.scenario.schedule.boundaries` (``(first,
     last, stride)``: macro steps of ``stride h`` from ``first h`` to ``last h``), in chunks of
-    :data:`~railjoint.helpers.PROGRESS_EVERY` macro steps of the coupling ``scheme``
+    :data:`~railjoint.solvers.progress.PROGRESS_EVERY` macro steps of the coupling ``scheme``
     (:meth:`~railjoint.solvers.coupling.Scheme.advance`: one output row per step); the bar moves,
     and a compiled stretch returns to Python (Ctrl-C), after each chunk."""
     done = 0

@@ -33,16 +33,14 @@ import time as clock
 import numpy as np
 
 from railjoint_contact.hertz import hertz_compression, hertz_force
-from railjoint_track.track import TrackModel, check_track_parameters
+from railjoint_track.track import TrackModel
 from railjoint_vehicle.vehicle import WHEEL_DOFS, VehicleModel, VehicleParameters, static_wheel_load
 
 from . import monolithic_loop
-from .. import schedule
 from ..errors import ContactSolveError
-from ..helpers import progress_bar, tick
 from ..results.run import COLUMNS, FORCES, RunResult
 from .contract import rail_profile
-from ..scenario import track_parameters
+from .progress import progress_bar, tick
 
 #: Newton stops when max |dF| <= NEWTON_TOLERANCE * P0 (quadratic convergence: the remaining
 #: error is then far below it).
@@ -74,17 +72,16 @@ def hertz_newton(c1, c2, a11, a12, a21, a22, f1, f2, inv_g, tolerance,
     return f1, f2, k
 
 
-def run(scenario: dict, progress: bool = False) -> RunResult:
-    """Run the scenario as one monolithic system; the same time series as :func:`railjoint.solvers.cosim.run`."""
+def run(scenario, progress: bool = False) -> RunResult:
+    """Run the loaded scenario (:class:`railjoint.scenario.Scenario`) as one monolithic system;
+    the same time series as :func:`railjoint.solvers.cosim.run`."""
     sim = scenario["simulation"]
     h = sim["step"]
-    phases = schedule.boundaries(scenario)  # [(first, last, stride)] on the grid N h
-    steps = schedule.macro_steps(scenario)
+    phases, steps = scenario.phases, scenario.steps  # [(first, last, stride)] on the grid N h
     started = clock.perf_counter()
 
     vehicle_params = VehicleParameters(**scenario["vehicle"])
-    track_params = track_parameters(scenario)
-    check_track_parameters(track_params)
+    track_params = scenario.track  # built and checked by the scenario's resolution
     g = scenario["contact"]["hertz_constant"]
     profile = rail_profile(scenario)  # irr(x) [m], as in the contact FMU
     irregularity = profile.at

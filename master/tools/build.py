@@ -35,7 +35,7 @@ from xml.etree import ElementTree
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
-from ..helpers import atomic_path
+from ..atomic import atomic_path
 
 KINDS = ("vehicle", "track", "contact")  # the physics packages
 #: FMU name -> (physics package, model identifier = slave class name)

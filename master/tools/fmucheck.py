@@ -21,7 +21,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from .. import scenario
-from ..parameters import DEFAULT_EXPERIMENT
+from ..scenario.parameters import DEFAULT_EXPERIMENT
 from ..solvers import contract
 from railjoint_vehicle.vehicle import VehicleParameters, static_wheel_load
 

@@ -35,7 +35,7 @@ from xml.etree import ElementTree
 
 
 from ..errors import ScenarioError, SspError
-from ..helpers import atomic_path
+from ..atomic import atomic_path
 from ..solvers.contract import REQUIRED, parameters
 from ..results.run import COLUMNS
 from ..solvers.cosim import KINDS, coupled, fmu_files

@@ -14,7 +14,6 @@ import numpy as np
 
 from railjoint_track.track import TrackModel, TrackParameters
 
-from ..helpers import relative_change
 from .limits import LIMIT_DEPTHS, LIMIT_SPEEDS, QUICK_LIMIT_DEPTHS, QUICK_LIMIT_SPEEDS, dynamic_limits
 from .receptance import (default_bands, default_positions, pinned_pinned_frequency, receptance,
                          receptance_peaks, timoshenko_pinned_pinned_frequency, two_mass_damping_ratios,
@@ -39,6 +38,12 @@ TOLERANCES = {
     "flat_rail": 0.01,                 # (P - P0)/P0 at joint depth 0 (the sleeper-passing ripple)
     "linear_in_speed": 0.05,           # (P - P0)/V at the two lowest speeds agree within this
 }
+
+
+def relative_change(reference, value):
+    """The relative change from ``reference`` to ``value``, ``value / reference - 1``; None if
+    either is None."""
+    return None if value is None or reference is None else value / reference - 1.0
 
 
 def _pct_text(x):

@@ -18,7 +18,8 @@ import numpy as np
 from railjoint_track.track import TrackMesh
 
 from .. import scenario
-from ..helpers import PAPER_TABLE1_FORCE_KN, staged_folder
+from ..atomic import staged_folder
+from ..batch.studies.elements import PAPER_TABLE1_FORCE_KN
 from ..solvers import cosim, monolithic
 from . import checks, peak_checks
 from ..results.peaks import wheel_peaks
@@ -118,7 +119,7 @@ def mesh_convergence(elements=ELEMENTS, base=()) -> list:
         s = scenario.load(None, list(base) + [f"track.elements_per_bay={n}"])
         result = monolithic.run(s)
         peaks = _peaks(result, s, 1)
-        dofs = TrackMesh(scenario.track_parameters(s)).size
+        dofs = TrackMesh(s.track).size
         rows.append({"elements_per_bay": n, "dofs": dofs,
                      "max_force": float(max(result.columns["F1"].max(), result.columns["F2"].max())),
                      "P1": peaks["P1"], "P2": peaks["P2"], "wall_time_s": result.wall_time})

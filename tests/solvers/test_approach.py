@@ -4,7 +4,8 @@ solvers agree on the approach grid as on the uniform one."""
 import numpy as np
 import pytest
 
-from railjoint import scenario, schedule
+from railjoint import scenario
+from railjoint.scenario import schedule
 from railjoint.results.peaks import wheel_peaks
 from railjoint.solvers import cosim, monolithic
 
@@ -29,8 +30,8 @@ def runs():
 def test_rows_are_the_macro_steps_coarse_then_fine(runs):
     _, s, _, result = runs
     time, h = result.columns["time"], s["simulation"]["step"]
-    (_, switch, k), (_, last, _) = schedule.boundaries(s)
-    assert len(time) == schedule.macro_steps(s) + 1 == switch // k + last - switch + 1
+    (_, switch, k), (_, last, _) = s.phases
+    assert len(time) == s.steps + 1 == switch // k + last - switch + 1
     steps = np.diff(time)
     np.testing.assert_allclose(steps[:switch // k], 5 * h, rtol=1e-9)
     np.testing.assert_allclose(steps[switch // k:], h, rtol=1e-9)
@@ -65,7 +66,7 @@ def test_hanging_sleepers_under_an_approach_step():
     hanging = ["track.sleeper=[{index = 46, gap = 0.0015}]"]
     fine_s, coarse_s = scenario.load(None, BASE + hanging), scenario.load(None, APPROACH + hanging)
     fine, coarse = monolithic.run(fine_s), monolithic.run(coarse_s)
-    (_, switch, k), (_, last, _) = schedule.boundaries(coarse_s)
+    (_, switch, k), (_, last, _) = coarse_s.phases
     h = coarse_s["simulation"]["step"]
     np.testing.assert_allclose(coarse.columns["time"][switch // k:], np.arange(switch, last + 1) * h,
                                rtol=1e-12)
@@ -80,7 +81,7 @@ def test_the_coupling_starts_afresh_at_the_switch(fmus):
     first fine steps take as few iterations as the rest."""
     s = scenario.load(None, BASE + ["simulation.approach_step=1e-3"])
     result = cosim.run(s, fmus, progress=False)
-    (_, switch, k), _ = schedule.boundaries(s)
+    (_, switch, k), _ = s.phases
     first_fine = result.iterations[switch // k:switch // k + 3]
     assert first_fine.max() <= 4, first_fine
     track = result.track_peaks

@@ -31,6 +31,7 @@ nodes is missed by at most the circle's sagitta over a spacing, ``dx^2 / (8R)``.
 import math
 from array import array
 from bisect import bisect_right
+from dataclasses import fields
 from functools import partial
 from pathlib import Path
 
@@ -38,8 +39,15 @@ import numpy as np
 
 from .hertz import joint_irregularity
 from .irregularity import SPECTRA, random_irregularity
+from .parameters import SHAPES, ContactParameters, IrregularityParameters, JointParameters
 
-SHAPES = ("quadratic", "cosine", "measured")
+_JOINT, _CONTACT, _RANDOM = JointParameters(), ContactParameters(), IrregularityParameters()
+#: The contact FMU's parameter names of the profile (the ``joint.profile`` text aside) -> the
+#: :class:`RailProfile` arguments.
+PROFILE_ARGUMENTS = {**{f"joint.{f.name}": f.name for f in fields(JointParameters) if f.name != "profile"},
+                     "wheel_filter": "wheel_filter", "wheel_radius": "wheel_radius",
+                     **{f"irregularity.{f.name}": f.name for f in fields(IrregularityParameters)},
+                     "track_length": "track_length"}
 #: Grid spacing [m] of a precomputed random (and filtered) profile along the whole track, and of
 #: a filtered joint without random irregularity (a short region): linear interpolation error of
 #: the filtered profile's tightest arc (curvature 1/R) dx^2 / (8 R): 1.1e-8 m and 6.8e-10 m for
@@ -260,9 +268,11 @@ class RailProfile:
     is gridded, the joint stays exact).  :meth:`evaluate` takes arrays.
     """
 
-    def __init__(self, depth=0.002, length=0.5, position=27.3, shape="quadratic",
-                 step_height=0.0, points=None, wheel_filter=False, wheel_radius=0.46,
-                 spectrum="none", grade=4, seed=0, min_wavelength=1.0, max_wavelength=27.0,
+    def __init__(self, depth=_JOINT.depth, length=_JOINT.length, position=_JOINT.position,
+                 shape=_JOINT.shape, step_height=_JOINT.step_height, points=None,
+                 wheel_filter=_CONTACT.wheel_filter, wheel_radius=_CONTACT.wheel_radius,
+                 spectrum=_RANDOM.spectrum, grade=_RANDOM.grade, seed=_RANDOM.seed,
+                 min_wavelength=_RANDOM.min_wavelength, max_wavelength=_RANDOM.max_wavelength,
                  track_length=54.0):
         if shape not in SHAPES:
             raise ValueError(f"joint.shape must be one of {', '.join(SHAPES)}, got {shape!r}")
@@ -296,20 +306,11 @@ class RailProfile:
 
     @classmethod
     def from_parameters(cls, values: dict) -> "RailProfile":
-        """From the contact FMU's parameters by name (``joint.depth``, ..., ``track_length``)."""
+        """From the contact FMU's parameters by name (:data:`PROFILE_ARGUMENTS`, ``joint.profile``
+        as text); a name not given takes its default."""
         text = values.get("joint.profile", "")
-        return cls(depth=values["joint.depth"], length=values["joint.length"],
-                   position=values["joint.position"], shape=values.get("joint.shape", "quadratic"),
-                   step_height=values.get("joint.step_height", 0.0),
-                   points=parse_profile_text(text) if text else None,
-                   wheel_filter=values.get("wheel_filter", False),
-                   wheel_radius=values.get("wheel_radius", 0.46),
-                   spectrum=values.get("irregularity.spectrum", "none"),
-                   grade=values.get("irregularity.grade", 4),
-                   seed=values.get("irregularity.seed", 0),
-                   min_wavelength=values.get("irregularity.min_wavelength", 1.0),
-                   max_wavelength=values.get("irregularity.max_wavelength", 27.0),
-                   track_length=values.get("track_length", 54.0))
+        return cls(**{argument: values[name] for name, argument in PROFILE_ARGUMENTS.items() if name in values},
+                   points=parse_profile_text(text) if text else None)
 
     def __call__(self, x: float) -> float:
         return self.at(x)

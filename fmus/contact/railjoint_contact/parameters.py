@@ -4,8 +4,10 @@ FMU's parameters."""
 import math
 from dataclasses import dataclass, field
 
-from .geometry import SHAPES
 from .irregularity import SPECTRA
+
+#: The joint shapes (:mod:`railjoint_contact.geometry`).
+SHAPES = ("quadratic", "cosine", "measured")
 
 
 def _parameter(default, unit, minimum, maximum, description, **more):

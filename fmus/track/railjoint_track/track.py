@@ -364,38 +364,47 @@ def structural_joint(p: TrackParameters):
 JOINT_CLEARANCE = 0.02
 
 
+class TrackParameterError(ValueError):
+    """A track parameter outside its range: ``field`` (a :class:`TrackParameters` field, or
+    ``sleeper`` for an override) and the ``problem``; the message is ``"<field> <problem>"``."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field} {problem}")
+        self.field, self.problem = field, problem
+
+
 def _check_joint_and_sleepers(p: TrackParameters) -> None:
     for name in ("joint_rotational_stiffness", "joint_shear_stiffness"):
         if not getattr(p, name) >= 0.0:  # also NaN; inf is rigid
-            raise ValueError(f"{name} must be >= 0 (inf: rigid), got {getattr(p, name)}")
+            raise TrackParameterError(name, f"must be >= 0 (inf: rigid), got {getattr(p, name)}")
     if structural_joint(p) is not None:
         bay = math.floor(p.joint_position / p.sleeper_spacing)
         offset = p.joint_position / p.sleeper_spacing - bay
         if not (0 <= bay < p.bays and JOINT_CLEARANCE <= offset <= 1.0 - JOINT_CLEARANCE):
-            raise ValueError(
-                f"joint_position = {p.joint_position} m: a structural joint (finite stiffness) "
+            raise TrackParameterError(
+                "joint_position", f"= {p.joint_position} m: a structural joint (finite stiffness) "
                 f"must lie inside a bay, at least {JOINT_CLEARANCE:g} sleeper spacings from a "
                 f"sleeper (the model splits the rail between two sleepers)")
     seen = set()
     for item in p.sleepers:
-        label = f"sleeper {item.index}"
+        label = f"{item.index}"
         if not 0 <= item.index <= p.bays:
-            raise ValueError(f"sleeper index must lie in [0, {p.bays}] (bays), got {item.index}")
+            raise TrackParameterError("sleeper", f"index must lie in [0, {p.bays}] (bays), got {item.index}")
         if item.index in seen:
-            raise ValueError(f"sleeper index {item.index} is given twice")
+            raise TrackParameterError("sleeper", f"index {item.index} is given twice")
         seen.add(item.index)
         for key, applies in SLEEPER_KEYS.items():
             value = getattr(item, key)
             if value is None:
                 continue
             if applies != "all" and applies != p.layers:
-                raise ValueError(f"{label}: {key} does not apply to a track of {p.layers} layers")
+                raise TrackParameterError("sleeper", f"{label}: {key} does not apply to a track of {p.layers} layers")
             if key in _POSITIVE_SLEEPER_KEYS and not value > 0.0:
-                raise ValueError(f"{label}: {key} must be > 0, got {value}")
+                raise TrackParameterError("sleeper", f"{label}: {key} must be > 0, got {value}")
             if not value >= 0.0 or not math.isfinite(value):
-                raise ValueError(f"{label}: {key} must be finite and >= 0, got {value}")
+                raise TrackParameterError("sleeper", f"{label}: {key} must be finite and >= 0, got {value}")
         if not (item.gap >= 0.0 and math.isfinite(item.gap)):
-            raise ValueError(f"{label}: gap must be finite and >= 0 m, got {item.gap}")
+            raise TrackParameterError("sleeper", f"{label}: gap must be finite and >= 0 m, got {item.gap}")
 
 
 def check_track_parameters(p: TrackParameters) -> None:
@@ -405,29 +414,29 @@ def check_track_parameters(p: TrackParameters) -> None:
     ``support_damping``, which the three-layer model does not use.
     """
     if p.bays < 1 or p.elements_per_bay < 1:
-        raise ValueError(f"bays and elements_per_bay must be >= 1, got {p.bays}, {p.elements_per_bay}")
+        raise TrackParameterError("bays", f"and elements_per_bay must be >= 1, got {p.bays}, {p.elements_per_bay}")
     if p.beam not in BEAMS:
-        raise ValueError(f"beam must be one of {', '.join(BEAMS)}, got {p.beam!r}")
+        raise TrackParameterError("beam", f"must be one of {', '.join(BEAMS)}, got {p.beam!r}")
     if isinstance(p.layers, bool) or p.layers not in LAYERS:
-        raise ValueError(f"layers must be one of {', '.join(map(str, LAYERS))}, got {p.layers!r}")
+        raise TrackParameterError("layers", f"must be one of {', '.join(map(str, LAYERS))}, got {p.layers!r}")
     two_layer = ("support_stiffness",) if p.layers == 2 else ()
     for name in ("sleeper_spacing", "rail_youngs_modulus", "rail_second_moment", "rail_mass",
                  "pad_stiffness", "sleeper_mass", *two_layer, "rail_shear_modulus", "rail_area",
                  "ballast_mass", "ballast_stiffness", "subgrade_stiffness"):
         if not getattr(p, name) > 0.0:
-            raise ValueError(f"{name} must be > 0, got {getattr(p, name)}")
+            raise TrackParameterError(name, f"must be > 0, got {getattr(p, name)}")
     if not 0.0 < p.rail_shear_coefficient <= 1.0:
-        raise ValueError(f"rail_shear_coefficient must lie in (0, 1], got {p.rail_shear_coefficient}")
+        raise TrackParameterError("rail_shear_coefficient", f"must lie in (0, 1], got {p.rail_shear_coefficient}")
     two_layer = ("support_damping",) if p.layers == 2 else ()
     for name in ("pad_damping", *two_layer, "ballast_damping", "subgrade_damping",
                  "ballast_shear_stiffness", "ballast_shear_damping"):
         if not getattr(p, name) >= 0.0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(p, name)}")
+            raise TrackParameterError(name, f"must be >= 0, got {getattr(p, name)}")
     if not (p.pad_width == 0.0 or MIN_PAD_WIDTH <= p.pad_width < p.sleeper_spacing):
-        raise ValueError(f"pad_width must be 0 (point pads) or lie in [{MIN_PAD_WIDTH}, "
+        raise TrackParameterError("pad_width", f"must be 0 (point pads) or lie in [{MIN_PAD_WIDTH}, "
                          f"{p.sleeper_spacing}) m (below the sleeper spacing), got {p.pad_width}")
     if not 0.0 <= p.monitor_position <= p.length:
-        raise ValueError(f"monitor_position must lie in [0, {p.length}] m, got {p.monitor_position}")
+        raise TrackParameterError("monitor_position", f"must lie in [0, {p.length}] m, got {p.monitor_position}")
     _check_joint_and_sleepers(p)
 
 

@@ -26,8 +26,8 @@ import time
 from pathlib import Path
 
 from ... import scenario
-from ...helpers import staged_folder
-from ...parameters import PARAMETERS
+from ...atomic import staged_folder
+from ...scenario.parameters import PARAMETERS
 from .. import STUDY_NAMES, sweep
 from . import elements, formulas, joint, parametric, series, track_faults
 from ... import outputs

@@ -6,29 +6,20 @@ them, and the study's ``report`` writes the CSV, figures and ``summary.md`` from
 the kept time series).  Units are SI throughout; speeds are also given in km/h where a figure
 or table is read by people.
 """
-import copy
 import csv
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ... import helpers, scenario
-from ...helpers import markdown_table as table  # noqa: F401  (the studies' tables)
+from ... import scenario
 from .. import sweep
-from ...results.peaks import P2_WINDOW
 
 KMH = 1.0 / 3.6  # [m/s] per km/h
 #: The paper's speeds for the parametric studies [km/h].
 SPEEDS_KMH = (60.0, 80.0, 100.0, 120.0, 140.0, 160.0)
-#: Level rail the leading wheel runs over before the dip starts [m]: 45 ms at 60 km/h, 17 ms at
-#: 160 km/h, more than the ~5 ms the small start transient of the static initialization needs to
-#: die out (railjoint.verify.checks).
-APPROACH = 0.75
-#: Level rail before the dip for the studies that show the track's response in time [m].
+#: Level rail before the dip for the studies that show the track's response in time [m] (the
+#: others take the scenario's 0.75 m, railjoint.scenario.parameters.APPROACH).
 LONG_APPROACH = 1.75
-#: The run goes on this long after the last P2 window it needs ends [s].
-TAIL = 0.01
 #: Result columns of a tidy study CSV, after the study's own columns: a sweep row's.
 RESULT_COLUMNS = sweep.RESULT_COLUMNS
 #: Scenario columns every study CSV ends with (they differ from case to case).
@@ -72,9 +63,10 @@ class StudyRun:
 
 # --- cases -------------------------------------------------------------------------------------
 
-def variant(base: dict, changes: dict) -> dict:
-    """A deep copy of the scenario ``base`` with ``changes`` (``{section: {key: value}}``)."""
-    s = copy.deepcopy(base)
+def variant(base, changes: dict) -> dict:
+    """A case: the scenario ``base`` as a plain dict with ``changes`` (``{section: {key:
+    value}}``); the sweep validates it (:func:`railjoint.batch.sweep.complete`)."""
+    s = scenario.to_dict(base)
     for section, values in changes.items():
         if section == "name":
             s["name"] = values
@@ -83,28 +75,20 @@ def variant(base: dict, changes: dict) -> dict:
     return s
 
 
-def passage_timing(s: dict, wheels: int = 1, approach: float = APPROACH,
+def passage_timing(s: dict, wheels: int = 1, approach: float = scenario.parameters.APPROACH,
                    given: frozenset = frozenset()) -> dict:
-    """``s`` with the start position and duration of a run that holds the joint passage of the
-    leading wheel (``wheels=1``) or of both wheels (``wheels=2``) and little else.
-
-    The leading wheel starts ``L/2 + approach`` [m] before the joint centre (on level rail, the
-    vehicle in static equilibrium); the run ends ``P2_WINDOW[1] + TAIL`` after the last wheel
-    needed reaches the joint centre, rounded up to whole steps.  Keys in ``given``
-    (``"vehicle.start_position"``, ``"simulation.duration"`` set by ``--set``) are left alone.
-    """
-    joint, vehicle, sim = s["joint"], s["vehicle"], s["simulation"]
-    lead = 0.5 * joint["length"] + approach
-    travel = lead + (wheels - 1) * 2.0 * vehicle["half_wheelbase"]
-    speed = max(vehicle["speed"], 1e-9)
-    duration = travel / speed + P2_WINDOW[1] + TAIL
-    steps = math.ceil(duration / sim["step"] - 1e-9)
-    timing = {("vehicle", "start_position"): round(joint["position"] - lead, 9),
-              ("simulation", "duration"): round(steps * sim["step"], 12)}
-    out = copy.deepcopy(s)
-    for (section, key), value in timing.items():
-        if f"{section}.{key}" not in given:
-            out[section][key] = float(value)
+    """The case ``s`` with the start position and duration of a run that holds the joint
+    passage of the leading wheel (``wheels=1``) or of both wheels (``wheels=2``) and little
+    else: :func:`railjoint.scenario.passage`, what ``"auto"`` resolves to, with ``approach``
+    [m] of level rail.  Keys in ``given`` (``"vehicle.start_position"``,
+    ``"simulation.duration"`` set by ``--set``) are left alone."""
+    out = scenario.to_dict(s)
+    if "vehicle.start_position" not in given:
+        out["vehicle"]["start_position"] = "auto"
+    start, duration = scenario.passage(out, None, wheels, approach)
+    out["vehicle"]["start_position"] = float(start)
+    if "simulation.duration" not in given:
+        out["simulation"]["duration"] = float(duration)
     return out
 
 
@@ -114,8 +98,8 @@ def speed_cases(run: StudyRun, changes: list[dict], wheels: int = 1) -> list[dic
     cases = []
     for speed in run.options["speeds"]:
         for change in changes:
-            s = variant(run.base, change)
-            s["vehicle"]["speed"] = float(speed) * KMH
+            s = variant(run.base, {**change, "vehicle": {**change.get("vehicle", {}),
+                                                         "speed": float(speed) * KMH}})
             cases.append(passage_timing(s, wheels, given=run.given))
     return cases
 
@@ -152,13 +136,21 @@ def by_speed(rows) -> dict:
     return out
 
 
-def write_csv(path: Path, rows: list, columns: list) -> None:
-    """The tidy CSV: one line per row, ``columns`` (name or ``(name, function of the row)``),
-    then :data:`RESULT_COLUMNS`, :data:`TIMING_COLUMNS` and ``key``; None as an empty cell."""
+def tidy(rows: list, columns: list) -> tuple[list, list]:
+    """``(header, lines)`` of the tidy CSV (:func:`railjoint.atomic.write_csv`): one line per
+    row, ``columns`` (name or ``(name, function of the row)``), then :data:`RESULT_COLUMNS`,
+    :data:`TIMING_COLUMNS` and ``key``."""
     named = [c if isinstance(c, tuple) else (c, lambda r, c=c: r.get(c)) for c in columns]
     named += [(c, lambda r, c=c: r.get(c)) for c in (*RESULT_COLUMNS, *TIMING_COLUMNS, "key")
               if c not in {n for n, _ in named}]
-    helpers.write_csv(path, [name for name, _ in named], ([get(row) for _, get in named] for row in rows))
+    return [name for name, _ in named], [[get(row) for _, get in named] for row in rows]
+
+
+def table(header, rows) -> str:
+    """A markdown table of ``header`` and ``rows`` (cells as ``str``)."""
+    out = ["| " + " | ".join(map(str, header)) + " |", "|" + " --- |" * len(header)]
+    out += ["| " + " | ".join(map(str, row)) + " |" for row in rows]
+    return "\n".join(out)
 
 
 def read_csv(path) -> list[dict]:

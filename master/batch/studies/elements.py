@@ -8,13 +8,15 @@ import numpy as np
 from railjoint_track.track import TrackMesh
 
 from ... import scenario
-from ...helpers import PAPER_TABLE1_FORCE_KN
+from ...atomic import write_csv
 from .common import (Study, header, kn, ok_rows, pct, scenario_of, table, variant, verdict,
-                           write_csv)
+                           tidy)
 from .plots import overlay
 from .series import PASSAGE, both_passages, change, wheels
 
-#: The paper's Table 1, maximum contact force [kN] for 1..7 elements per bay.
+#: Maximum contact force [kN] per elements per bay 1-7 in the paper's Table 1 (Grossoni et al.
+#: 2015, for its own unpublished parameters: a trend to compare, not values).
+PAPER_TABLE1_FORCE_KN = (375.1, 389.7, 387.7, 385.8, 384.7, 383.7, 383.0)
 #: "Converged": within this of the finest mesh's maximum force.
 MESH_TOLERANCE = 0.005
 
@@ -45,9 +47,9 @@ def _first_converged(ns, forces):
 def _elements_report(run, folder):
     rows = sorted(run.rows, key=lambda r: r["track.elements_per_bay"])
     n_of = lambda r: int(r["track.elements_per_bay"])
-    write_csv(folder / "elements.csv", rows,
+    write_csv(folder / "elements.csv", *tidy(rows,
               ["track.elements_per_bay", ("dofs", _dofs),
-               ("paper_max_force", lambda r: _paper_force(n_of(r)))])
+               ("paper_max_force", lambda r: _paper_force(n_of(r)))]))
     good = ok_rows(rows)
     text = [header(run, "elements_per_bay = " + ", ".join(str(n) for n in run.options["values"])
                    + "; both wheels across the joint")]

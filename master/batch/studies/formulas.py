@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ... import formulas, helpers, scenario
+from ... import formulas, scenario
 from ...scenario import shipped
 from ...formulas import GMTT0088_P2_LIMIT
+from ...atomic import write_csv
 from .common import (KMH, SPEEDS_KMH, Study, check_scenario, contact_note, header, kn, ok_rows,
-                           passage_timing, pct, scenario_of, table, variant, write_csv)
+                           passage_timing, pct, scenario_of, table, variant, tidy)
 from .plots import formula_panels, pyplot, save
 from .trends import crossing, slope
 
@@ -152,7 +153,7 @@ def _settings_text(run) -> str:
 
 
 def _write_dicts(path, rows) -> None:
-    helpers.write_csv(path, list(rows[0]) if rows else [], (list(r.values()) for r in rows))
+    write_csv(path, list(rows[0]) if rows else [], (list(r.values()) for r in rows))
 
 
 # --- speed comparison (Figure 10, Table 3) ----------------------------------------------------------
@@ -228,9 +229,9 @@ def _speed_report(run, folder):
     lookup = {(p["vehicle"], p["speed_kmh"]): p["P2"] for p in measured}
     for r in rows:
         r["measured_P2"] = lookup.get((r["name"], r["speed_kmh"]))
-    write_csv(folder / "speed_comparison.csv", rows,
+    write_csv(folder / "speed_comparison.csv", *tidy(rows,
               [("vehicle", lambda r: r["name"]), "speed_kmh", "vehicle.wheelset_mass",
-               "jenkins_P2", "gmtt0088_P2", "measured_P2"])
+               "jenkins_P2", "gmtt0088_P2", "measured_P2"]))
     _speed_figure(folder / "speed_comparison.png", rows, names, measured)
     text = [header(run, "vehicles " + ", ".join(f"`{n}`" for n in names) + "; speeds "
                    + ", ".join(f"{s:g}" for s in run.options["speeds"]) + " km/h"

@@ -6,9 +6,10 @@ Each case simulates the leading wheel's joint passage only (:func:`passage_timin
 leading wheel starts L/2 + 0.75 m before the joint centre, so on level rail for every shape.
 """
 from ... import formulas
+from ...atomic import write_csv
 from .common import (KMH, SPEEDS_KMH, Study, by_speed, contact_note, count_text,
                            csv_name, curvature_unloading, findings_md, header, kn, middle_speed,
-                           ok_rows, pct, range_text, speed_cases, table, variant, write_csv)
+                           ok_rows, pct, range_text, speed_cases, table, variant, tidy)
 from .plots import peaks_against
 from .trends import spread
 
@@ -73,9 +74,9 @@ def _shape_why(run, speed, unload) -> str:
 
 def _shape_report(run, folder):
     length = lambda r: r["joint.length"]
-    write_csv(folder / csv_name(run), run.rows,
+    write_csv(folder / csv_name(run), *tidy(run.rows,
               [("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)), "joint.depth",
-               "joint.length", ("joint_angle", lambda r: 8 * r["joint.depth"] / r["joint.length"])])
+               "joint.length", ("joint_angle", lambda r: 8 * r["joint.depth"] / r["joint.length"])]))
     shapes = run.options["shapes"]
     ticks = ([length for _, length in shapes],
              [f"{d * 1e3:g} mm\n{length:g} m" for d, length in shapes])

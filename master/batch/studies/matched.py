@@ -9,7 +9,6 @@ masses, the shear coupling and all dampers stay) until the static point stiffnes
 central sleeper equals a target, found by bisection on the factor (the stiffness grows
 monotonically with it) to 1e-6 relative.
 """
-import copy
 import math
 
 from railjoint_track.track import TrackModel
@@ -31,7 +30,7 @@ def static_point_stiffness(s: dict, position: float | None = None) -> float:
 
 def scaled(s: dict, factor: float) -> dict:
     """``s`` with :data:`SCALED` times ``factor``."""
-    out = copy.deepcopy(s)
+    out = scenario.to_dict(s)
     for key in SCALED:
         out["track"][key] = s["track"][key] * factor
     return out

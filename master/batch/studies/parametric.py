@@ -17,10 +17,11 @@ from typing import Callable
 import numpy as np
 
 from ... import formulas
+from ...atomic import write_csv
 from .common import (KMH, SPEEDS_KMH, Study, by_speed, check_scenario, contact_note,
                            count_text, csv_name, curvature_unloading, findings_md, header, kn,
                            middle_speed, ok_rows, pct, range_text, speed_cases, table, variant,
-                           write_csv)
+                           tidy)
 from .plots import peaks_against
 from .trends import half_rises, half_slopes, halves, linear_r2, slope, spread
 
@@ -110,8 +111,8 @@ def _report(parameter: Parameter, findings: Callable, figure: str):
     """The report of a one-parameter study: CSV, the P1/P2 figure, summary.md."""
     def report(run, folder):
         x = lambda r: r[parameter.column]
-        write_csv(folder / csv_name(run), run.rows,
-                  [("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)), parameter.column])
+        write_csv(folder / csv_name(run), *tidy(run.rows,
+                  [("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)), parameter.column]))
         label = f"{parameter.label} [{parameter.unit}]"
         peaks_against(folder / figure, ok_rows(run.rows), lambda r: x(r) * parameter.scale,
                       label, f"{run.study.title}", log=parameter.log)

@@ -10,10 +10,11 @@ Table 1's maximum force may come from either wheel.
 import numpy as np
 
 from ... import formulas
-from ...helpers import relative_change as change
 from ...results.peaks import fine_start, wheel_peaks
+from ...verify.checks import relative_change as change
+from ...atomic import write_csv
 from .common import (LONG_APPROACH, Study, check_scenario, header, kn, ok_rows,
-                           passage_timing, pct, scenario_of, table, variant, write_csv)
+                           passage_timing, pct, scenario_of, table, variant, tidy)
 from .matched import matched_three_layer, static_point_stiffness
 from .plots import overlay
 from .trends import amplitude_spectrum, band_rms, dominant_frequency
@@ -57,7 +58,7 @@ def _monitor_times(series, s) -> list:
 
 
 def _response_report(run, folder):
-    write_csv(folder / "response.csv", run.rows, [])
+    write_csv(folder / "response.csv", *tidy(run.rows, []))
     row = run.rows[0]
     lines = [header(run, "one run, both wheels across the joint")]
     if row["status"] != "ok":
@@ -221,7 +222,7 @@ def _layers_report(run, folder):
                ("static_point_stiffness", lambda r: static_point_stiffness(scenario_of(r)))]
     names = [k for k in next(iter(measures.values()), {}) if not k.startswith("_")]
     columns += [(k, lambda r, k=k: measures.get(r["key"], {}).get(k)) for k in names]
-    write_csv(folder / "layers_beams.csv", run.rows, columns)
+    write_csv(folder / "layers_beams.csv", *tidy(run.rows, columns))
     text = [header(run, "track variants " + "; ".join(_variant_label(*v) for v in run.options["variants"])
                    + "; both wheels across the joint")]
     if good:

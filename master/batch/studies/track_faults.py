@@ -18,8 +18,9 @@ the paper, which has no structural joint, no step and no void.
 import ast
 import math
 
+from ...atomic import write_csv
 from .common import (KMH, Study, by_speed, check_scenario, contact_note, csv_name, header, kn,
-                     ok_rows, passage_timing, pct, table, variant, verdict, write_csv)
+                     ok_rows, passage_timing, pct, table, variant, verdict, tidy)
 from .plots import pyplot, save
 
 #: Speeds [km/h] of these studies (the paper's range, three points).
@@ -55,8 +56,8 @@ def _speed_cases(run, changes):
     cases = []
     for speed in run.options["speeds"]:
         for change in changes:
-            s = variant(run.base, change)
-            s["vehicle"]["speed"] = float(speed) * KMH
+            s = variant(run.base, {**change, "vehicle": {**change.get("vehicle", {}),
+                                                         "speed": float(speed) * KMH}})
             cases.append(passage_timing(s, 1, given=run.given))
     return cases
 
@@ -132,9 +133,9 @@ def _stiffness_key(row):
 
 def _stiffness_report(run, folder):
     rows = ok_rows(run.rows)
-    write_csv(folder / csv_name(run), run.rows,
+    write_csv(folder / csv_name(run), *tidy(run.rows,
               [("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)),
-               ("joint.rotational_stiffness", _stiffness_key)])
+               ("joint.rotational_stiffness", _stiffness_key)]))
     values = sorted(run.options["values"])
     finite = [v for v in values if math.isfinite(v)]
     rigid_x = 10.0 * max(finite) if finite else 1.0
@@ -230,9 +231,9 @@ def _geometry_report(run, folder):
     rows = ok_rows(run.rows)
     labels = [label for label, _ in GEOMETRIES]
     index = lambda r: labels.index(r["name"]) if r["name"] in labels else -1
-    write_csv(folder / csv_name(run), run.rows,
+    write_csv(folder / csv_name(run), *tidy(run.rows,
               [("case", lambda r: r["name"]), ("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)),
-               "joint.shape", "joint.depth", "joint.step_height", "contact.wheel_filter"])
+               "joint.shape", "joint.depth", "joint.step_height", "contact.wheel_filter"]))
     curves = {f"{speed:g} km/h": sorted(((index(r), r) for r in group), key=lambda p: p[0])
               for speed, group in by_speed(rows).items()}
     _panels(folder / "joint_geometry.png", curves, "joint geometry", run.study.title,
@@ -350,10 +351,10 @@ def _gap_of(row):
 
 def _hanging_report(run, folder):
     rows = ok_rows(run.rows)
-    write_csv(folder / csv_name(run), run.rows,
+    write_csv(folder / csv_name(run), *tidy(run.rows,
               [("sleepers", lambda r: r["name"]), ("speed_kmh", lambda r: round(r["vehicle.speed"] / KMH, 6)),
                ("gap", _gap_of), "track.monitor_position", "max_pad_force_sleeper",
-               "max_support_force_sleeper"])
+               "max_support_force_sleeper"]))
     curves = {}
     for speed, group in by_speed(rows).items():
         for name in sorted({r["name"] for r in group}):

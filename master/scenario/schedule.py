@@ -15,11 +15,11 @@ What the approach leaves out: the level rail before the dip carries no excitatio
 sleeper passing (V / sleeper spacing, 46 Hz at 100 km/h) and the static start's settling, both
 far below the Nyquist frequency of a 1e-4 s step; a random irregularity excites the approach,
 so the two are refused together.  The coarse step must still meet the lagged coupling's
-stability limits (:mod:`railjoint.steplimits`); the P1 resolution limit concerns the fine step.
+stability limits (:mod:`railjoint.scenario.limits`); the P1 resolution limit concerns the fine step.
 """
 import math
 
-from .errors import ScenarioError
+from ..errors import ScenarioError
 
 #: The fine step starts this long [s] before the leading wheel reaches the dip.
 FINE_LEAD = 0.010
@@ -27,18 +27,17 @@ FINE_LEAD = 0.010
 MULTIPLE_TOLERANCE = 1e-9
 
 
-def first_feature(s: dict) -> float:
+def first_feature(s, points=None) -> float:
     """Position [m] of the first change of the rail a wheel meets: the joint centre (a step, a
     structural joint) or, if earlier, the dip's start (a quadratic or cosine dip of length L
     centred on ``joint.position``, a measured profile's first point), a wheel radius earlier
     with the rigid-wheel filter (the wheel meets a raised point that far ahead, at most), and
     one sleeper spacing before a sleeper that differs (a hanging sleeper's void closes under the
-    wheel's deflection bowl)."""
+    wheel's deflection bowl).  ``points``: the measured profile's (s, irr)."""
     joint, track, contact = s["joint"], s["track"], s["contact"]
     start = joint["position"]
-    if joint["shape"] == "measured" and joint["profile"]:
-        from railjoint_contact.geometry import read_profile
-        start = min(start, joint["position"] + float(read_profile(joint["profile"])[0][0]))
+    if joint["shape"] == "measured" and points is not None:
+        start = min(start, joint["position"] + float(points[0][0]))
     elif joint["depth"] > 0.0:
         start = joint["position"] - 0.5 * joint["length"]
     if contact["wheel_filter"]:
@@ -74,17 +73,17 @@ def check(s: dict) -> None:
             "excites the approach, which the coarse step would not resolve")
 
 
-def boundaries(s: dict) -> list[tuple[int, int, int]]:
+def boundaries(s, points=None) -> list[tuple[int, int, int]]:
     """The run's phases as ``(first, last, stride)`` on the fine grid ``t_N = N h``: macro steps
     from ``t_first`` to ``t_last`` in ``stride`` fine steps each (``stride * h`` seconds).  One
-    phase ``(0, steps, 1)`` without an approach step."""
+    phase ``(0, steps, 1)`` without an approach step.  ``points``: the measured profile's."""
     sim, v = s["simulation"], s["vehicle"]
     h = sim["step"]
     steps = int(round(sim["duration"] / h))
     k = ratio(s)
     if k == 1 or not v["speed"] > 0.0:
         return [(0, steps, 1)]
-    switch_time = (first_feature(s) - v["start_position"]) / v["speed"] - FINE_LEAD
+    switch_time = (first_feature(s, points) - v["start_position"]) / v["speed"] - FINE_LEAD
     coarse = max(0, min(int(math.floor(switch_time / (k * h))), steps // k))
     phases = [(0, coarse * k, k)] if coarse else []
     if coarse * k < steps:
@@ -92,6 +91,7 @@ def boundaries(s: dict) -> list[tuple[int, int, int]]:
     return phases
 
 
-def macro_steps(s: dict) -> int:
-    """The number of macro steps the run takes (rows of the results but the first)."""
-    return sum((last - first) // stride for first, last, stride in boundaries(s))
+def macro_steps(phases) -> int:
+    """The number of macro steps of the ``phases`` (:func:`boundaries`): rows of the results but
+    the first."""
+    return sum((last - first) // stride for first, last, stride in phases)

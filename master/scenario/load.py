@@ -1,26 +1,31 @@
-"""Scenario: the TOML input of a run, its defaults, overrides and validation.
+"""The scenario: the TOML input of a run, validated and resolved once into a read-only
+:class:`Scenario`.
 
-A scenario is a dict of sections (``track``, ``vehicle``, ``contact``, ``joint``,
-``irregularity``, ``simulation``) of keys in SI units, and a ``name``: a label, reduced to a safe file-name
+A scenario has sections (``track``, ``vehicle``, ``contact``, ``joint``, ``irregularity``,
+``simulation``) of keys in SI units, and a ``name``: a label, reduced to a safe file-name
 component (it names ``results/<name>`` but can never choose where files go).  Every key's
-default, unit and bounds come from :mod:`railjoint.parameters`.  Every problem raises
-:class:`ScenarioError` with a message that names the key and the allowed range; the CLI turns
-it into exit code 2.
+default, unit and bounds come from :mod:`railjoint.scenario.parameters`.  :func:`load` and
+:func:`from_dict` apply the defaults, resolve ``"auto"``, read the measured profile, build and
+check the track parameters and the step limits, once; every problem raises
+:class:`ScenarioError` naming the key and the allowed range (the CLI's exit code 2).  The result
+refuses writes: a changed scenario is a new one, through :func:`load_any`.
 """
 import copy
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
 from railjoint_contact.geometry import GRID_SPACING, ProfileError, read_profile
 from railjoint_contact.irregularity import harmonics
-from railjoint_track.track import TrackParameters, check_track_parameters, sleeper_overrides
+from railjoint_track.track import (TrackParameterError, TrackParameters, check_track_parameters,
+                                   sleeper_overrides)
 
-from . import schedule, steplimits
-from .errors import ScenarioError
-from .parameters import APPROACH, PARAMETERS
-from .parameters import DEFAULTS as PARAMETERS_DEFAULTS
+from ..errors import ScenarioError
+from . import limits, schedule
+from .parameters import APPROACH, DEFAULTS, PARAMETERS, TRACK_JOINT_FIELDS
 
 #: [track] keys that choose the track FMU rather than parametrize it
 TRACK_CHOICE = {"model": "euler-bernoulli", "layers": 2, "fmu": ""}
@@ -31,26 +36,100 @@ TRACK_MODEL_KEYS = {
                  "subgrade_damping", "ballast_shear_stiffness", "ballast_shear_damping"),
     "model=timoshenko": ("rail_shear_modulus", "rail_shear_coefficient", "rail_area"),
 }
-
-#: The scenario's name and sections of ``{key: default}`` (from :mod:`railjoint.parameters`).
-DEFAULTS = PARAMETERS_DEFAULTS
 #: The keys that pick among names or numbers: ``(section, key) -> allowed values``.
 CHOICES = {(section, key): p.choices for section, keys in PARAMETERS.items()
            for key, p in keys.items() if p.choices}
-#: ``simulation.duration = "auto"`` ends the run this long after the last P2 window [s].
-AUTO_TAIL = 0.01
+#: ``simulation.duration = "auto"`` ends the run this long [s] after the last wheel reaches the
+#: joint centre: the P2 window (20 ms), the P2 filter's half-width (2.65 ms; both
+#: :mod:`railjoint.results.peaks`, tested to fit) and 10 ms.
+AFTER_JOINT = 0.020 + 0.0026501036351939686 + 0.010
 #: Most steps a run may take (13 columns of 8 bytes a step: 0.52 GB of time series; the
 #: longest run the bounds admit at the default step, 100 s, takes 5e6).
 MAX_STEPS = 5_000_000
 #: Longest scenario name kept (a label, one file-name component of ``results/<name>``).
 NAME_LENGTH = 100
-#: Physics field names of the [joint] keys the track takes (messages of check_track_parameters).
-_TRACK_JOINT_FIELDS = {"joint_rotational_stiffness": "joint.rotational_stiffness",
-                       "joint_shear_stiffness": "joint.shear_stiffness",
-                       "joint_position": "joint.position"}
+#: The scenario key of each :class:`~railjoint_track.track.TrackParameters` field that is not a
+#: [track] key (a :class:`~railjoint_track.track.TrackParameterError` names the field).
+TRACK_FIELD_KEYS = {**{name: "joint." + name.removeprefix("joint_") for name in TRACK_JOINT_FIELDS},
+                    "sleepers": "track.sleeper"}
 
 
-def load(path=None, overrides=()) -> dict:
+class ReadOnly(Mapping):
+    """A read-only view of a dict: nested dicts are read-only views too, lists tuples
+    (:class:`Items`); a write raises :class:`ScenarioError`."""
+
+    def __init__(self, items):
+        self.__dict__["_items"] = {k: _frozen(v) for k, v in items.items()}
+
+    def __getitem__(self, key):
+        return self._items[key]
+
+    def __iter__(self):
+        return iter(self._items)
+
+    def __len__(self):
+        return len(self._items)
+
+    def __repr__(self):
+        return f"{type(self).__name__}({to_dict(self)!r})"
+
+    def __setitem__(self, key, value):
+        raise ScenarioError(f"a loaded scenario is read-only (setting {key!r}): change it with "
+                            f"railjoint.load_scenario(scenario, section={{key: value}}), which "
+                            f"validates it again")
+
+    __delitem__ = __setitem__
+
+    def __setattr__(self, name, value):
+        self.__setitem__(name, value)
+
+
+class Items(tuple):
+    """A read-only list of a scenario (``track.sleeper``): equal to the list of the same items."""
+
+    def __eq__(self, other):
+        return tuple.__eq__(self, tuple(other) if isinstance(other, list) else other)
+
+    def __ne__(self, other):
+        return not self == other
+
+    __hash__ = tuple.__hash__
+
+
+def _frozen(value):
+    if isinstance(value, Mapping):
+        return value if isinstance(value, ReadOnly) else ReadOnly(value)
+    if isinstance(value, (list, tuple)):
+        return Items(_frozen(v) for v in value)
+    return value
+
+
+class Scenario(ReadOnly):
+    """A validated, resolved scenario (:func:`load`): its sections as read-only mappings
+    (``s["simulation"]["step"]``) and what the later stages need, computed once:
+
+    - ``profile``: the measured joint profile's points ``(s [m], irr [m])`` (read-only arrays),
+      or None;
+    - ``track``: the built-in track's checked :class:`~railjoint_track.track.TrackParameters`,
+      or None for a user track FMU;
+    - ``problems``: ``((key, why), ...)`` of the step limits the scenario breaks (only with
+      ``simulation.check_step = false``; otherwise such a scenario is refused), and
+      ``warnings``, the same as ``summary.json`` lines;
+    - ``phases``: the macro-step phases ``((first, last, stride), ...)``
+      (:func:`railjoint.scenario.schedule.boundaries`) and ``steps``, their macro steps.
+    """
+
+    def __init__(self, data: dict, profile, track, problems, phases):
+        super().__init__(data)
+        self.__dict__.update(profile=profile, track=track, problems=tuple(problems),
+                             phases=tuple(phases), steps=schedule.macro_steps(phases))
+
+    @property
+    def warnings(self) -> list[str]:
+        return limits.warnings(self.problems)
+
+
+def load(path=None, overrides=()) -> Scenario:
     """The default scenario, updated from the TOML file at ``path`` and ``section.key=value``."""
     scenario = copy.deepcopy(DEFAULTS)
     if path is not None:
@@ -70,25 +149,24 @@ def load(path=None, overrides=()) -> dict:
             scenario["joint"]["profile"] = str(Path(path).parent / profile)
     for item in overrides:
         _merge(scenario, parse_override(item), source="--set")
-    validate(scenario)
-    return scenario
+    return resolve(scenario)
 
 
-def from_dict(data: dict, source: str = "scenario") -> dict:
-    """The default scenario updated with the nested dict ``data`` (sections of keys), validated."""
-    if not isinstance(data, dict):
+def from_dict(data, source: str = "scenario") -> Scenario:
+    """The default scenario updated with ``data`` (a mapping of sections of keys, e.g. a
+    :class:`Scenario` or its :func:`to_dict`), validated and resolved."""
+    if not isinstance(data, Mapping):
         raise ScenarioError(f"{source}: a scenario must be a dict of sections, got {data!r}")
     scenario = copy.deepcopy(DEFAULTS)
-    _merge(scenario, data, source=source)
-    validate(scenario)
-    return scenario
+    _merge(scenario, to_dict(data), source=source)
+    return resolve(scenario)
 
 
-def load_any(source=None, sections: dict | None = None) -> dict:
-    """:func:`load` (``source`` a path or None) or :func:`from_dict` (``source`` a dict), then
+def load_any(source=None, sections: dict | None = None) -> Scenario:
+    """:func:`load` (``source`` a path or None) or :func:`from_dict` (``source`` a mapping), then
     updated with ``sections`` (``{section: {key: value}}``, applied last), validated."""
-    if isinstance(source, dict):
-        data = copy.deepcopy(source)
+    if isinstance(source, Mapping):
+        data = to_dict(source)
     else:
         data = to_dict(load(source)) if source is not None else {}
     for section, values in (sections or {}).items():
@@ -96,13 +174,29 @@ def load_any(source=None, sections: dict | None = None) -> dict:
             data[section] = values
         else:
             data[section] = {**data.get(section, {}), **values}
-    return from_dict(data, source=str(source) if source is not None and not isinstance(source, dict)
+    return from_dict(data, source=str(source) if source is not None and not isinstance(source, Mapping)
                      else "scenario")
 
 
-def to_dict(s: dict) -> dict:
-    """A deep copy of the scenario ``s`` (plain dicts), e.g. to edit and pass to :func:`from_dict`."""
-    return copy.deepcopy(s)
+def require(scenario) -> Scenario:
+    """``scenario`` as a :class:`Scenario`: itself, or a plain dict validated again
+    (:func:`from_dict`); :class:`ScenarioError` for anything else."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, dict):
+        return from_dict(scenario)
+    raise ScenarioError(f"simulate needs a scenario from railjoint.load_scenario (or a dict of "
+                        f"sections to validate), got {type(scenario).__name__}")
+
+
+def to_dict(s) -> dict:
+    """A deep copy of the scenario ``s`` as plain dicts and lists, e.g. to edit and pass to
+    :func:`from_dict`."""
+    if isinstance(s, Mapping):
+        return {k: to_dict(v) for k, v in s.items()}
+    if isinstance(s, (list, tuple)):
+        return [to_dict(v) for v in s]
+    return s
 
 
 def label(name) -> str:
@@ -192,15 +286,17 @@ def _sleeper_tables(value) -> list:
             for item in items]
 
 
-def validate(s: dict) -> None:
-    """Resolve ``"auto"`` timing (:func:`resolve_auto`, in place), check ranges, geometry and
-    (unless ``simulation.check_step = false``) the step limits of :mod:`railjoint.steplimits`;
-    raise :class:`ScenarioError` on the first problem."""
+def resolve(s: dict) -> Scenario:
+    """The full scenario dict ``s`` (defaults merged) validated and resolved: ``"auto"`` timing
+    (:func:`resolve_auto`, in ``s``), ranges, geometry, the profile read, the track checked and
+    (unless ``simulation.check_step = false``) the step limits of
+    :mod:`railjoint.scenario.limits`; :class:`ScenarioError` on the first problem."""
     for section, key in (("vehicle", "start_position"), ("simulation", "duration")):
         problem = PARAMETERS[section][key].problem(s[section][key])  # a number, before its use
         if problem:
             raise ScenarioError(f"{section}.{key} {problem}, got {s[section][key]!r}")
-    resolve_auto(s)
+    points = _profile(s["joint"])
+    resolve_auto(s, points)
     for section, keys in PARAMETERS.items():
         for key, parameter in keys.items():
             problem = parameter.problem(s[section][key])
@@ -230,59 +326,78 @@ def validate(s: dict) -> None:
     if sim["step"] > sim["duration"]:
         raise ScenarioError(f"simulation.step must be <= simulation.duration ({sim['duration']!r}), "
                             f"got {sim['step']!r}")
-    _validate_track_choice(s)
+    track = _track(s)
     _validate_geometry(s)
     schedule.check(s)
-    if sim["check_step"]:
-        found = steplimits.problems(s)
-        if found:
-            raise ScenarioError(f"{found[0][1]}; simulation.check_step = false runs it anyway, "
-                                f"with warnings in summary.json")
+    found = limits.problems(s, points, track)
+    if found and sim["check_step"]:
+        raise ScenarioError(f"{found[0][1]}; simulation.check_step = false runs it anyway, "
+                            f"with warnings in summary.json")
+    return Scenario(s, points, track, found, schedule.boundaries(s, points))
 
 
-def resolve_auto(s: dict) -> None:
-    """Replace ``vehicle.start_position = "auto"`` and ``simulation.duration = "auto"`` in ``s``
-    by the studies' passage timing: the leading wheel starts ``APPROACH`` (0.75 m) of level rail
-    before the dip; the run ends when the trailing wheel's P2 window (and the P2 filter's
-    half-width) has passed, plus 10 ms, rounded up to whole steps."""
-    from .results.peaks import P2_WINDOW, kernel_half_width
+def _profile(joint) -> tuple[np.ndarray, np.ndarray] | None:
+    """The points of ``joint.profile`` (read-only arrays), read once; None without one."""
+    if joint["shape"] == "measured":
+        if not joint["profile"]:
+            raise ScenarioError('joint.shape = "measured" needs joint.profile = "file.csv" '
+                                '(position relative to joint.position [m], irregularity [m])')
+    elif joint["profile"]:
+        raise ScenarioError(f'joint.profile applies to joint.shape = "measured" only, got '
+                            f'joint.shape = {joint["shape"]!r}')
+    else:
+        return None
+    try:
+        points = read_profile(joint["profile"])
+    except ProfileError as error:
+        raise ScenarioError(f"joint.profile: {error}") from None
+    for array in points:
+        array.flags.writeable = False
+    return points
+
+
+def dip_start(joint, points) -> float:
+    """How far [m] the dip starts before ``joint.position``: the measured profile's first point
+    (``points``), else half of ``joint.length``; never below 0."""
+    before = -float(points[0][0]) if points is not None else 0.5 * joint["length"]
+    return max(before, 0.0)
+
+
+def passage(s, points=None, wheels: int = 2, approach: float = APPROACH) -> tuple[float, float]:
+    """``(start_position [m], duration [s])`` of a run over the joint passage of the leading
+    wheel (``wheels = 1``) or of both: the leading wheel starts ``approach`` [m] of level rail
+    before the dip (``vehicle.start_position`` kept where it is a number); the run ends
+    :data:`AFTER_JOINT` after the last wheel reaches the joint centre, rounded up to whole steps."""
     v, sim, joint = s["vehicle"], s["simulation"], s["joint"]
-    if v["start_position"] == "auto":
-        if joint["shape"] == "measured" and joint["profile"]:
-            try:
-                before = -float(read_profile(joint["profile"])[0][0])
-            except ProfileError as error:
-                raise ScenarioError(f"joint.profile: {error}") from None
-        else:
-            before = 0.5 * joint["length"]
-        v["start_position"] = round(joint["position"] - max(before, 0.0) - APPROACH, 9)
-    if sim["duration"] == "auto":
-        if not v["speed"] > 0.0:
-            raise ScenarioError('simulation.duration = "auto" needs vehicle.speed > 0 (the wheels '
-                                f"must reach the joint), got vehicle.speed = {v['speed']!r}")
-        travel = joint["position"] - v["start_position"] + 2.0 * v["half_wheelbase"]
-        duration = max(travel, 0.0) / v["speed"] + P2_WINDOW[1] + kernel_half_width() + AUTO_TAIL
-        sim["duration"] = round(math.ceil(duration / sim["step"] - 1e-9) * sim["step"], 12)
+    start = v["start_position"]
+    if start == "auto":
+        start = round(joint["position"] - dip_start(joint, points) - approach, 9)
+    if not v["speed"] > 0.0:
+        raise ScenarioError('simulation.duration = "auto" needs vehicle.speed > 0 (the wheels '
+                            f"must reach the joint), got vehicle.speed = {v['speed']!r}")
+    travel = joint["position"] - start + (wheels - 1) * 2.0 * v["half_wheelbase"]
+    duration = max(travel, 0.0) / v["speed"] + AFTER_JOINT
+    return start, round(math.ceil(duration / sim["step"] - 1e-9) * sim["step"], 12)
+
+
+def resolve_auto(s: dict, points=None) -> None:
+    """Replace ``vehicle.start_position = "auto"`` and ``simulation.duration = "auto"`` in ``s``
+    by the :func:`passage` of both wheels (``points``: the measured profile's)."""
+    v, sim = s["vehicle"], s["simulation"]
+    if v["start_position"] == "auto" and sim["duration"] != "auto":
+        v["start_position"] = round(s["joint"]["position"] - dip_start(s["joint"], points)
+                                    - APPROACH, 9)
+    elif sim["duration"] == "auto":
+        v["start_position"], sim["duration"] = passage(s, points)
 
 
 def _validate_geometry(s: dict) -> None:
-    """Joint shape, step, measured profile and random irregularity are consistent."""
+    """The joint step and the random irregularity are consistent."""
     joint, contact, irregularity = s["joint"], s["contact"], s["irregularity"]
     if joint["step_height"] != 0.0 and not contact["wheel_filter"]:
         raise ScenarioError(f"joint.step_height = {joint['step_height']!r} needs "
                             f"contact.wheel_filter = true (a point follower meets an infinite "
                             f"slope at a step)")
-    if joint["shape"] == "measured":
-        if not joint["profile"]:
-            raise ScenarioError('joint.shape = "measured" needs joint.profile = "file.csv" '
-                                '(position relative to joint.position [m], irregularity [m])')
-        try:
-            read_profile(joint["profile"])
-        except ProfileError as error:
-            raise ScenarioError(f"joint.profile: {error}") from None
-    elif joint["profile"]:
-        raise ScenarioError(f'joint.profile applies to joint.shape = "measured" only, got '
-                            f'joint.shape = {joint["shape"]!r}')
     if irregularity["spectrum"] != "none":
         low, high = irregularity["min_wavelength"], irregularity["max_wavelength"]
         if low < 10.0 * GRID_SPACING:
@@ -294,8 +409,9 @@ def _validate_geometry(s: dict) -> None:
             raise ScenarioError(str(error)) from None
 
 
-def _validate_track_choice(s: dict) -> None:
-    """The track FMU choice is consistent, and no key is set that the chosen model ignores."""
+def _track(s: dict) -> TrackParameters | None:
+    """The built-in track's parameters, built and checked once (None for a user track FMU); the
+    FMU choice is consistent and no key is set that the chosen model ignores."""
     track = s["track"]
     if track["fmu"]:
         if s["simulation"]["solver"] == "monolithic":
@@ -307,17 +423,13 @@ def _validate_track_choice(s: dict) -> None:
                                     f"built-in models; leave track.{key} unset")
         if not Path(track["fmu"]).is_file():
             raise ScenarioError(f"track.fmu: no such file {track['fmu']!r}")
-        return
-    try:  # the physics package's ranges for the keys of the variants (messages name the field)
-        check_track_parameters(track_parameters(s))
-    except ValueError as error:
-        text = str(error)
-        for field_name, key in _TRACK_JOINT_FIELDS.items():
-            if text.startswith(field_name):
-                raise ScenarioError(key + text[len(field_name):]) from None
-        if text.startswith("sleeper"):
-            raise ScenarioError(f"track.sleeper: {text}") from None
-        raise ScenarioError(f"track.{error}") from None
+        return None
+    params = track_parameters(s)
+    try:  # the physics package's ranges; the error names the field it checked
+        check_track_parameters(params)
+    except TrackParameterError as error:
+        key = TRACK_FIELD_KEYS.get(error.field, f"track.{error.field}")
+        raise ScenarioError(f"{key}: {error.problem}") from None
     active = {f"layers={track['layers']}", f"model={track['model']}"}
     for choice, keys in TRACK_MODEL_KEYS.items():
         for key in keys:
@@ -325,6 +437,7 @@ def _validate_track_choice(s: dict) -> None:
                 raise ScenarioError(f"track.{key} does not apply to the chosen track (track.model = "
                                     f"{track['model']!r}, track.layers = {track['layers']}); it "
                                     f"needs track.{choice.replace('=', ' = ')}")
+    return params
 
 
 def shipped(name: str) -> Path:
@@ -355,33 +468,22 @@ def track_model_overrides(name: str) -> list[str]:
     return [f'track.model="{model}"', f"track.layers={layers}"]
 
 
-def track_parameters(s: dict) -> TrackParameters:
-    """The physics parameters of the scenario's built-in track model."""
+def track_parameters(s) -> TrackParameters:
+    """The physics parameters of the built-in track model of the scenario ``s`` (unchecked:
+    a loaded :class:`Scenario` holds them checked, ``s.track``)."""
     values = {k: v for k, v in s["track"].items() if k not in TRACK_CHOICE and k != "sleeper"}
     joint = s["joint"]
     return TrackParameters(**values, beam=s["track"]["model"], layers=s["track"]["layers"],
                            joint_position=joint["position"],
                            joint_rotational_stiffness=joint["rotational_stiffness"],
                            joint_shear_stiffness=joint["shear_stiffness"],
-                           sleepers=sleeper_overrides(s["track"]["sleeper"]))
+                           sleepers=sleeper_overrides(to_dict(s["track"]["sleeper"])))
 
 
 def has_structural_joint(s: dict) -> bool:
     """True when a joint stiffness is finite (the rail is split at joint.position)."""
     return not (math.isinf(s["joint"]["rotational_stiffness"])
                 and math.isinf(s["joint"]["shear_stiffness"]))
-
-
-def json_safe(value):
-    """``value`` (a scenario or part of one) with ``inf`` as None, for JSON (``null``: a rigid
-    joint component)."""
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [json_safe(v) for v in value]
-    if isinstance(value, float) and math.isinf(value):
-        return None
-    return value
 
 
 def track_length(s: dict) -> float:
@@ -392,4 +494,4 @@ def track_length(s: dict) -> float:
 def to_toml(s: dict) -> str:
     """The scenario as TOML text (the inverse of :func:`load`: strings escaped by ``tomli_w``)."""
     import tomli_w
-    return tomli_w.dumps({"name": s["name"], **{k: s[k] for k in DEFAULTS if k != "name"}})
+    return tomli_w.dumps({"name": s["name"], **{k: to_dict(s[k]) for k in DEFAULTS if k != "name"}})

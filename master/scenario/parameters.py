@@ -6,7 +6,7 @@ parameter dataclasses (:class:`railjoint_track.track.TrackParameters`,
 :class:`railjoint_contact.parameters.ContactParameters` and ``JointParameters``): each field
 carries its default and, as metadata, its unit, bounds and description.  The track FMU choice
 (``model``, ``layers``, ``fmu``) and [simulation] are defined here.  From this table come the
-scenario defaults (:data:`railjoint.scenario.DEFAULTS`), the range checks of every key (exit code 2 naming the key
+scenario defaults (:data:`DEFAULTS`), the range checks of every key (exit code 2 naming the key
 and its range), the FMUs' parameter units and descriptions (the adapters read the same
 fields), the DefaultExperiment
 (:data:`DEFAULT_EXPERIMENT`, which the FMUs' copies are tested against) and the README's key
@@ -47,7 +47,7 @@ class Parameter:
     choices: tuple = ()
     infinite: bool = False
     allowed: str = ""  # the range in words where it depends on other keys (checked by the scenario)
-    auto: bool = False  # also takes the string "auto" (resolved by the scenario, railjoint.scenario)
+    auto: bool = False  # also takes the string "auto" (resolved by the scenario, railjoint.scenario.load)
 
     def range_text(self) -> str:
         """The allowed values, e.g. ``(0, 0.001] s`` or ``one of cosim, monolithic``."""

@@ -1,6 +1,7 @@
 """Step and geometry limits: a scenario whose step cannot resolve P1, whose lagged coupling is
 unstable, or whose joint the model cannot mean, is refused (exit code 2) before it runs.
 
+The scenario's resolution (:func:`railjoint.scenario.load.resolve`) computes :func:`problems` once.
 With ``simulation.check_step = false`` the run goes ahead and each limit it breaks becomes one
 line of :func:`warnings` (``summary.json`` ``"warnings"``: its peaks are not to be trusted).
 
@@ -22,7 +23,7 @@ The limits (docs/limits.md gives the measurements behind each number):
   largest local compliance (mid-element) and ``F = PEAK_FACTOR P0`` (``k_H`` grows as
   ``F^(1/3)``; P1 reaches about 2.3 P0 on the default scenario), see
   :func:`railjoint_track.feedback.max_feedback_gain`.
-- **Approach step** (``simulation.approach_step = H``, :mod:`railjoint.schedule`): the level rail
+- **Approach step** (``simulation.approach_step = H``, :mod:`railjoint.scenario.schedule`): the level rail
   before the joint excites the track at the sleeper-passing frequency ``V / s`` (46 Hz at
   100 km/h), which H must sample ``APPROACH_SAMPLES_PER_SLEEPER`` = 20 times a period:
   ``H <= s / (20 V)``, 1.08 ms on the default scenario (``python bench/approach.py --steps
@@ -87,35 +88,33 @@ def lagged_step_limit(s: dict) -> float | None:
     return 2.0 * LAGGED_DAMPING_RATIO * contact_period(s) / (2.0 * math.pi * lag)
 
 
-def feedback_gain(s: dict) -> float | None:
-    """``max c(xi) k_H(PEAK_FACTOR P0)`` of the built-in track
-    (:func:`railjoint_track.feedback.max_feedback_gain`); None for a user track FMU."""
-    if s["track"]["fmu"]:
+def feedback_gain(s, track) -> float | None:
+    """``max c(xi) k_H(PEAK_FACTOR P0)`` of the built-in track ``track`` (its
+    :class:`~railjoint_track.track.TrackParameters`,
+    :func:`railjoint_track.feedback.max_feedback_gain`); None for a user track FMU (None)."""
+    if track is None:
         return None
     from railjoint_track.feedback import max_feedback_gain
-
-    from .scenario import track_parameters
-    return max_feedback_gain(track_parameters(s), s["contact"]["hertz_constant"],
-                             PEAK_FACTOR * static_load(s))
+    return max_feedback_gain(track, s["contact"]["hertz_constant"], PEAK_FACTOR * static_load(s))
 
 
-def dip_extent(s: dict) -> float:
-    """The length [m] of the dip the wheel crosses (``joint.length``, or the measured profile's
-    extent); 0 for no dip."""
+def dip_extent(s, points) -> float:
+    """The length [m] of the dip the wheel crosses (``joint.length``, or the extent of the
+    measured profile's ``points``); 0 for no dip."""
     joint = s["joint"]
     if joint["shape"] == "measured":
-        from railjoint_contact.geometry import read_profile
-        positions = read_profile(joint["profile"])[0]
-        return float(positions[-1] - positions[0])
+        return float(points[0][-1] - points[0][0])
     return joint["length"] if joint["depth"] > 0.0 else 0.0
 
 
-def max_slope(s: dict) -> float:
+def max_slope(s, points) -> float:
     """The largest slope of the dip the wheel follows (no step; through the wheel filter when it
-    is on), sampled every 50 um over the dip and a wheel radius on each side."""
-    from railjoint_contact.geometry import RailProfile, _shape_array, read_profile
+    is on; ``points`` the measured profile's), sampled every 50 um over the dip and a wheel
+    radius on each side."""
+    from railjoint_contact.geometry import RailProfile, _shape_array
     joint, contact = s["joint"], s["contact"]
-    points = read_profile(joint["profile"]) if joint["shape"] == "measured" else None
+    if joint["shape"] != "measured":
+        points = None
     if points is None and joint["depth"] == 0.0:
         return 0.0
     centre, margin = 10.0, contact["wheel_radius"] + 0.01
@@ -132,8 +131,9 @@ def max_slope(s: dict) -> float:
     return float(np.max(np.abs(np.gradient(values, x))))
 
 
-def problems(s: dict) -> list[tuple[str, str]]:
-    """``[(key, why)]``: every limit the scenario breaks (empty: none)."""
+def problems(s, points, track) -> list[tuple[str, str]]:
+    """``[(key, why)]``: every limit the scenario ``s`` breaks (empty: none); ``points`` its
+    measured profile's (or None), ``track`` its built-in track's parameters (None: a user's)."""
     sim, h = s["simulation"], s["simulation"]["step"]
     found = []
     limit = p1_step_limit(s)
@@ -165,7 +165,7 @@ def problems(s: dict) -> list[tuple[str, str]]:
             f'"{sim["coupling"]}" coupling: simulation.approach_step <= {lagged:.3g} s, or 0, or '
             f'simulation.coupling = "iterative"')))
     if lagged is not None:
-        gain = feedback_gain(s)
+        gain = feedback_gain(s, track)
         if gain is not None and gain >= 1.0:
             found.append(("track.elements_per_bay", (
                 f'the "{sim["coupling"]}" coupling is unstable on this mesh: the rail\'s local '
@@ -173,7 +173,7 @@ def problems(s: dict) -> list[tuple[str, str]]:
                 f"(at {PEAK_FACTOR:g} P0); raise track.elements_per_bay or use "
                 f'simulation.coupling = "iterative"')))
     travel = s["vehicle"]["speed"] * h
-    extent = dip_extent(s)
+    extent = dip_extent(s, points)
     if extent > 0.0 and extent < JOINT_STEPS * travel:
         key = "joint.profile" if s["joint"]["shape"] == "measured" else "joint.length"
         found.append((key, (
@@ -181,7 +181,7 @@ def problems(s: dict) -> list[tuple[str, str]]:
             f"wheel (vehicle.speed x simulation.step = {travel:.3g} m a step): the wheel would skip "
             f"it; lengthen the dip or set simulation.step <= "
             f"{extent / (JOINT_STEPS * max(s['vehicle']['speed'], 1e-300)):.3g} s")))
-    slope = max_slope(s)
+    slope = max_slope(s, points)
     if slope > SLOPE_LIMIT:
         key = "joint.profile" if s["joint"]["shape"] == "measured" else "joint.depth"
         angle = (f" (total angle 8D/L = {1e3 * 8 * s['joint']['depth'] / s['joint']['length']:.4g} "
@@ -193,10 +193,11 @@ def problems(s: dict) -> list[tuple[str, str]]:
     return found
 
 
-def warnings(s: dict) -> list[str]:
-    """The problems as ``summary.json`` warnings: why the peaks are not to be trusted."""
+def warnings(found) -> list[str]:
+    """The :func:`problems` ``found`` as ``summary.json`` warnings: why the peaks are not to be
+    trusted."""
     return [f"{why} (run with simulation.check_step = false: P1/P2 and the maximum force are not "
-            f"to be trusted)" for _, why in problems(s)]
+            f"to be trusted)" for _, why in found]
 
 
 def degrees_of_freedom(s: dict) -> int:
@@ -206,9 +207,8 @@ def degrees_of_freedom(s: dict) -> int:
     return 2 * nodes + track["bays"] * (2 if track["layers"] == 3 else 1)
 
 
-def estimated_run_time(s: dict) -> float:
-    """The expected wall time [s] of the run from the measured cost per DOF-step."""
-    from .schedule import macro_steps
-    solver = s["simulation"]["solver"]
-    steps = macro_steps(s)
+def estimated_run_time(s) -> float:
+    """The expected wall time [s] of the run of the loaded scenario ``s`` from the measured cost
+    per DOF-step."""
+    solver, steps = s["simulation"]["solver"], s.steps
     return steps * (COST_PER_STEP[solver] + COST_PER_DOF_STEP[solver] * degrees_of_freedom(s))
