@@ -53,6 +53,51 @@ def test_load_scenario_from_none_dict_file_and_sections(tmp_path):
         railjoint.load_scenario({"joint": {"width": 1.0}})
 
 
+def test_a_loaded_scenario_refuses_writes_and_a_changed_one_is_validated_again():
+    """Joint depth 0.5 m after loading: refused (it ran at 7.1 MN with no warning before)."""
+    s = railjoint.load_scenario(simulation={"solver": "monolithic", "check_step": False})
+    with pytest.raises(railjoint.ScenarioError, match="read-only"):
+        s["joint"]["depth"] = 0.5
+    with pytest.raises(railjoint.ScenarioError, match="read-only"):
+        s.track = None
+    changed = scenario.to_dict(s)
+    changed["joint"]["depth"] = 0.5
+    with pytest.raises(railjoint.ScenarioError, match=r"joint.depth must lie in \[0, 0.02\] m, got 0.5"):
+        railjoint.simulate(changed)
+    with pytest.raises(railjoint.ScenarioError, match="joint.depth must lie in"):
+        railjoint.load_scenario(s, joint={"depth": 0.5})
+    for other in ("default.toml", [("joint", {})], None):
+        with pytest.raises(railjoint.ScenarioError, match="railjoint.load_scenario"):
+            railjoint.simulate(other)
+
+
+def test_loading_reads_the_profile_once_and_the_run_never_again(monkeypatch):
+    """The measured profile is read by the scenario's resolution, once; the monolithic run (its
+    schedule, limits, contact profile) uses the points the scenario holds."""
+    reads = []
+    read_text = Path.read_text
+
+    def counted(path, *args, **kwargs):
+        reads.append(Path(path).name)
+        return read_text(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", counted)
+    s = railjoint.load_scenario(scenario.shipped("measured_joint"),
+                                simulation={"solver": "monolithic", "step": 1e-4, "approach_step": 1e-3,
+                                            "duration": 0.1}, track={"elements_per_bay": 1},
+                                vehicle={"start_position": 24.0})
+    assert s.profile is not None and len(s.phases) == 2  # the schedule's switch is the profile's
+    railjoint.simulate(s)
+    assert reads.count("example_joint_profile.csv") == 1, reads
+
+
+def test_a_track_error_names_the_scenario_key_it_checked():
+    with pytest.raises(railjoint.ScenarioError, match=r"^joint.position = 27.0 m: a structural joint"):
+        railjoint.load_scenario(joint={"position": 27.0, "rotational_stiffness": 1e6})
+    with pytest.raises(railjoint.ScenarioError, match=r"^track.sleeper index must lie in \[0, 90\]"):
+        railjoint.load_scenario(track={"sleeper": [{"index": 91}]})
+
+
 def test_error_hierarchy_has_one_base_and_the_exit_codes():
     from railjoint import errors
     for cls in (errors.ScenarioError, errors.ContractError, errors.SspError, errors.OptionError):

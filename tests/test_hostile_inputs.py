@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from railjoint import cli, outputs
-from railjoint.scenario import limits as steplimits
+from railjoint.scenario import limits
 from railjoint.scenario.parameters import PARAMETERS
 from railjoint.results import summary as results
 
@@ -227,12 +227,12 @@ def test_the_bounds_still_admit_the_cases_the_project_needs():
 def test_the_limits_are_the_documented_numbers():
     from railjoint import scenario
     s = scenario.load()
-    assert steplimits.contact_period(s) == pytest.approx(4.14e-3, rel=2e-3)
-    assert steplimits.p1_step_limit(s) == pytest.approx(1.03e-4, rel=5e-3)
+    assert limits.contact_period(s) == pytest.approx(4.14e-3, rel=2e-3)
+    assert limits.p1_step_limit(s) == pytest.approx(1.03e-4, rel=5e-3)
     explicit = scenario.load(None, ['simulation.coupling="explicit"'])
     jacobi = scenario.load(None, ['simulation.coupling="jacobi"'])
-    assert steplimits.lagged_step_limit(explicit) == pytest.approx(6.59e-5, rel=2e-3)
-    assert steplimits.lagged_step_limit(jacobi) == pytest.approx(steplimits.lagged_step_limit(explicit) / 2)
+    assert limits.lagged_step_limit(explicit) == pytest.approx(6.59e-5, rel=2e-3)
+    assert limits.lagged_step_limit(jacobi) == pytest.approx(limits.lagged_step_limit(explicit) / 2)
     # the lagged loop's amplification per step, 1 + d (omega h)^2 / 2, from the scheme itself
     import numpy as np
     for lag in (1, 2):

@@ -1,4 +1,4 @@
-"""One source for every parameter (railjoint.parameters): the physics dataclasses, the scenario,
+"""One source for every parameter (railjoint.scenario.parameters): the physics dataclasses, the scenario,
 the FMUs' variables, units and DefaultExperiment, and the README's key table agree with it."""
 import dataclasses
 import importlib

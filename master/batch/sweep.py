@@ -263,6 +263,7 @@ def _ship_track_fmus(todo: dict) -> tuple[dict, dict]:
     ``shipped:<name>``, and those FMUs' bytes ``{name: bytes}`` to ship with the built ones."""
     sent, user = {}, {}
     for key, s in todo.items():
+        s = _to_dict(s)
         fmu = s.get("track", {}).get("fmu") if isinstance(s, dict) else None
         if fmu and Path(fmu).is_file():
             data = Path(fmu).read_bytes()
@@ -275,6 +276,7 @@ def _ship_track_fmus(todo: dict) -> tuple[dict, dict]:
 
 def _unship_track_fmu(case, fmus):
     """``case`` with a ``shipped:<name>`` track FMU written to this worker's cache, its path."""
+    case = _to_dict(case)
     fmu = case.get("track", {}).get("fmu") if isinstance(case, dict) else None
     if not (isinstance(fmu, str) and fmu.startswith(SHIPPED)):
         return case

@@ -131,25 +131,28 @@ class Scenario(ReadOnly):
 
 def load(path=None, overrides=()) -> Scenario:
     """The default scenario, updated from the TOML file at ``path`` and ``section.key=value``."""
-    scenario = copy.deepcopy(DEFAULTS)
-    if path is not None:
-        try:
-            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except UnicodeDecodeError:
-            raise ScenarioError(f"cannot read scenario {path}: not a UTF-8 text (TOML) file") from None
-        except (OSError, tomllib.TOMLDecodeError) as error:
-            raise ScenarioError(f"cannot read scenario {path}: {error}") from None
-        scenario["name"] = label(Path(path).stem)
-        _merge(scenario, data, source=str(path))
-        fmu = scenario["track"]["fmu"]
-        if fmu and not Path(fmu).is_absolute():  # relative to the scenario file
-            scenario["track"]["fmu"] = str(Path(path).parent / fmu)
-        profile = scenario["joint"]["profile"]
-        if profile and not Path(profile).is_absolute():
-            scenario["joint"]["profile"] = str(Path(path).parent / profile)
+    scenario = _read(path) if path is not None else copy.deepcopy(DEFAULTS)
     for item in overrides:
         _merge(scenario, parse_override(item), source="--set")
     return resolve(scenario)
+
+
+def _read(path) -> dict:
+    """The defaults updated from the TOML file at ``path`` (its files relative to it), unchecked."""
+    scenario = copy.deepcopy(DEFAULTS)
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(f"cannot read scenario {path}: not a UTF-8 text (TOML) file") from None
+    except (OSError, tomllib.TOMLDecodeError) as error:
+        raise ScenarioError(f"cannot read scenario {path}: {error}") from None
+    scenario["name"] = label(Path(path).stem)
+    _merge(scenario, data, source=str(path))
+    for section, key in (("track", "fmu"), ("joint", "profile")):
+        name = scenario[section][key]
+        if name and not Path(name).is_absolute():  # relative to the scenario file
+            scenario[section][key] = str(Path(path).parent / name)
+    return scenario
 
 
 def from_dict(data, source: str = "scenario") -> Scenario:
@@ -165,10 +168,7 @@ def from_dict(data, source: str = "scenario") -> Scenario:
 def load_any(source=None, sections: dict | None = None) -> Scenario:
     """:func:`load` (``source`` a path or None) or :func:`from_dict` (``source`` a mapping), then
     updated with ``sections`` (``{section: {key: value}}``, applied last), validated."""
-    if isinstance(source, Mapping):
-        data = to_dict(source)
-    else:
-        data = to_dict(load(source)) if source is not None else {}
+    data = to_dict(source) if isinstance(source, Mapping) else _read(source) if source is not None else {}
     for section, values in (sections or {}).items():
         if section == "name" or not isinstance(values, dict) or not isinstance(data.get(section, {}), dict):
             data[section] = values
@@ -429,7 +429,7 @@ def _track(s: dict) -> TrackParameters | None:
         check_track_parameters(params)
     except TrackParameterError as error:
         key = TRACK_FIELD_KEYS.get(error.field, f"track.{error.field}")
-        raise ScenarioError(f"{key}: {error.problem}") from None
+        raise ScenarioError(f"{key} {error.problem}") from None
     active = {f"layers={track['layers']}", f"model={track['model']}"}
     for choice, keys in TRACK_MODEL_KEYS.items():
         for key in keys:

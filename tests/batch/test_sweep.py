@@ -316,7 +316,7 @@ def test_warm_kernels_compiles_in_the_parent_and_never_raises():
         cosim_case = sweep.complete({"track": {"layers": 3, "elements_per_bay": 2}})
         mono_case = sweep.complete({"track": {"layers": 3, "elements_per_bay": 2},
                                     "simulation": {"solver": "monolithic"}})
-        broken = sweep.complete({"simulation": {"solver": "monolithic"}})
+        broken = scenario.to_dict(sweep.complete({"simulation": {"solver": "monolithic"}}))
         broken["track"]["bays"] = -1
         band = TrackModel(scenario.track_parameters(cosim_case)).bandwidth
         assert not kernels.compiled(band).track_step.signatures

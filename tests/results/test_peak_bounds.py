@@ -53,8 +53,7 @@ def _check_bounds(s, result):
 
 @pytest.mark.parametrize("name, index, case", CASES, ids=[f"{n}-{i}" for n, i, _ in CASES])
 def test_p2_within_the_raw_maximum_on_the_study_grids(name, index, case):
-    s = scenario.from_dict(case, source="case")
-    s["simulation"]["solver"] = "monolithic"
+    s = scenario.load_any(case, {"simulation": {"solver": "monolithic"}})
     _check_bounds(s, monolithic.run(s))
 
 

@@ -213,3 +213,11 @@ def test_p2_never_exceeds_the_raw_maximum_of_its_widened_window(levels, cutoff):
     peaks = wheel_peaks(TIME, force, SPEED * TIME, JOINT, P0, cutoff=cutoff)
     if peaks["P2"] is not None:
         assert peaks["P2"] <= p2_bound(TIME, force, T_C, cutoff) * (1 + 1e-12) + 1e-9
+
+
+def test_an_auto_duration_holds_the_p2_window_and_the_filter():
+    """``simulation.duration = "auto"`` (railjoint.scenario.load.AFTER_JOINT) runs 10 ms past the
+    P2 window and the low-pass kernel's half-width after the last wheel reaches the joint."""
+    from railjoint.scenario.load import AFTER_JOINT
+    from railjoint.results.peaks import P2_WINDOW
+    assert AFTER_JOINT == pytest.approx(P2_WINDOW[1] + kernel_half_width() + 0.010, rel=1e-15)

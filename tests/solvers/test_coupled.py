@@ -77,7 +77,9 @@ def test_explicit_coupling_runs_with_one_evaluation_per_step(fmus, joint_run):
 
 def test_slave_exception_stops_the_run_with_its_message(fmus):
     s = scenario.load(None, SHORT)
-    s["track"]["pad_stiffness"] = -1.0   # bypass scenario validation: the track FMU refuses it
+    data = scenario.to_dict(s)
+    data["track"]["pad_stiffness"] = -1.0   # bypass scenario validation: the track FMU refuses it
+    s = scenario.Scenario(data, s.profile, s.track, (), s.phases)
     with pytest.raises(SlaveError) as error:
         cosim.run(s, fmus, progress=False)
     assert error.value.label == "track" and error.value.fatal

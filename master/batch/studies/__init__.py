@@ -151,7 +151,7 @@ def parse_options(study: Study, items, grid: dict | None = None) -> dict:
 
 def _checked_option(study: Study, key: str, value):
     """The option's value, checked like a scenario key: its kind, and each number finite and
-    within the bounds of the scenario key it sets (:mod:`railjoint.parameters`)."""
+    within the bounds of the scenario key it sets (:mod:`railjoint.scenario.parameters`)."""
     default = study.options[key]
     label = f"study {study.name}: study.{key}"
     if hasattr(value, "tolist"):  # a numpy array
