@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from railjoint import scenario
-from railjoint.scenario import schedule
 from railjoint.results.peaks import wheel_peaks
 from railjoint.solvers import cosim, monolithic
 
