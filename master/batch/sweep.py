@@ -158,7 +158,7 @@ def run_case_series(case: dict, fmus: dict | None = None) -> tuple[dict, dict | 
     started = time.perf_counter()
     case = _unship_track_fmu(case, fmus)
     try:
-        s = complete(case)
+        s = case if isinstance(case, scenario.Scenario) else complete(case)
     except scenario.ScenarioError as error:
         key = scenario_key(_jsonable(case))
         return _failed_row(case, key, error, time.perf_counter() - started), None
@@ -263,12 +263,12 @@ def _ship_track_fmus(todo: dict) -> tuple[dict, dict]:
     ``shipped:<name>``, and those FMUs' bytes ``{name: bytes}`` to ship with the built ones."""
     sent, user = {}, {}
     for key, s in todo.items():
-        s = _to_dict(s)
-        fmu = s.get("track", {}).get("fmu") if isinstance(s, dict) else None
+        fmu = s.get("track", {}).get("fmu") if isinstance(s, Mapping) else None
         if fmu and Path(fmu).is_file():
             data = Path(fmu).read_bytes()
             name = "user_track_" + hashlib.sha256(data).hexdigest()[:16]
             user[name] = data
+            s = _to_dict(s)
             s = {**s, "track": {**s["track"], "fmu": SHIPPED + name}}
         sent[key] = s
     return sent, user
@@ -276,12 +276,12 @@ def _ship_track_fmus(todo: dict) -> tuple[dict, dict]:
 
 def _unship_track_fmu(case, fmus):
     """``case`` with a ``shipped:<name>`` track FMU written to this worker's cache, its path."""
-    case = _to_dict(case)
-    fmu = case.get("track", {}).get("fmu") if isinstance(case, dict) else None
+    fmu = case.get("track", {}).get("fmu") if isinstance(case, Mapping) else None
     if not (isinstance(fmu, str) and fmu.startswith(SHIPPED)):
         return case
     name = fmu[len(SHIPPED):]
     path = materialize_fmus({name: (fmus or {})[name]})[name]
+    case = _to_dict(case)
     return {**case, "track": {**case["track"], "fmu": str(path)}}
 
 
@@ -403,7 +403,7 @@ def _prepare(cases) -> tuple[list, dict, set]:
     keys, unique, invalid = [], {}, set()
     for case in cases:
         try:
-            case = scenario.to_dict(complete(case))  # plain: it travels to the workers
+            case = complete(case)  # resolved once: it travels to the workers as it is
             key = scenario_key(case)
         except scenario.ScenarioError:
             key = scenario_key(_jsonable(case))
@@ -571,7 +571,7 @@ def _with_client_paths(output, s: dict):
     """A worker's row (or row and series) with the case's own ``track.fmu`` path, not the
     worker's copy."""
     row = output[0] if isinstance(output, tuple) else output
-    if isinstance(s, dict) and s.get("track", {}).get("fmu") and "track.fmu" in row:
+    if isinstance(s, Mapping) and s.get("track", {}).get("fmu") and "track.fmu" in row:
         row["track.fmu"] = s["track"]["fmu"]
     return output
 

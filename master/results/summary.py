@@ -5,6 +5,7 @@ by file, so a failed or interrupted run never leaves a half-written result.
 """
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from .peaks import wheel_peaks
 
 def summarize(result: RunResult, scenario: dict, warnings=()) -> dict:
     """The ``summary.json`` content: static load, peaks per wheel, iterations, wall time, the
-    ``warnings`` of the step limits the run breaks and the ``scenario`` (a plain dict)."""
+    ``warnings`` of the step limits the run breaks and the ``scenario`` (its sections)."""
     c = result.columns
     joint = scenario["joint"]["position"]
     wheels = [wheel_peaks(c["time"], c[f"F{j}"], c[f"x{j}"], joint, result.static_wheel_load)
@@ -70,10 +71,11 @@ def write(out_dir, result: RunResult, summary: dict, painter=None) -> Path:
 
 
 def _json_safe(value):
-    """``value`` with ``inf`` as None, for JSON (``null``: a rigid joint component)."""
-    if isinstance(value, dict):
+    """``value`` with ``inf`` as None, for JSON (``null``: a rigid joint component); mappings
+    as dicts, tuples as lists."""
+    if isinstance(value, Mapping):
         return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
+    if isinstance(value, (list, tuple)):
         return [_json_safe(v) for v in value]
     if isinstance(value, float) and math.isinf(value):
         return None
