@@ -51,7 +51,7 @@ NAME_LENGTH = 100
 #: The scenario key of each :class:`~railjoint_track.track.TrackParameters` field that is not a
 #: [track] key (a :class:`~railjoint_track.track.TrackParameterError` names the field).
 TRACK_FIELD_KEYS = {**{name: "joint." + name.removeprefix("joint_") for name in TRACK_JOINT_FIELDS},
-                    "sleepers": "track.sleeper"}
+                    "sleeper": "track.sleeper"}
 
 
 class ReadOnly(Mapping):

@@ -47,7 +47,7 @@ def test_tools_run_the_measured_profile_package_as_the_master(tool, fmus, measur
     from test_ssp import STEP, TOOLS, _steps
     s, package = measured_package
     forces = TOOLS[tool](package, STEP, _steps(s))
-    jacobi = dict(s, simulation=dict(s["simulation"], coupling="jacobi"))
+    jacobi = scenario.load_any(s, {"simulation": {"coupling": "jacobi"}})
     result = cosim.run(jacobi, fmus, progress=False)
     reference = np.c_[result.columns["F1"], result.columns["F2"]]
     p0 = result.static_wheel_load
