@@ -3,7 +3,7 @@
 Issue 12 ("a crash at process exit"): whole ``railjoint run`` processes sometimes aborted after
 writing their results (exit 134, glibc "corrupted double-linked list"), because pythonfmu 0.7.0's
 global ``std::shared_ptr<PyState>`` of a library still loaded at ``exit()`` was torn down twice
-(see ``railjoint.solvers.slave.release_interpreter_state``).  This script runs ``railjoint run --quiet``
+(see ``railjoint.solvers.cosim.slave.release_interpreter_state``).  This script runs ``railjoint run --quiet``
 ``-n`` times (default 200), ``--jobs`` at a time (default 2), each into its own result folder,
 and counts the exit codes and the result folders that are complete (``timeseries.csv`` with
 ``steps + 1`` rows, ``summary.json`` with both wheels' peaks, ``contact_force.png``, and no

@@ -31,10 +31,7 @@ from railjoint.results import summary as results
 from railjoint.solvers import monolithic
 from railjoint.solvers.cosim import master as cosim
 from railjoint.tools import build
-from railjoint.solvers.cosim.slave import Slave
 from railjoint_track.mesh import TrackMesh
-from railjoint_track.model import TrackModel
-from railjoint_vehicle.vehicle import VehicleModel
 
 #: Grossoni et al. (2015) Table 1, running time [s] per elements per bay; only the values the
 #: brief of issue 4 states for certain (the others are not reproduced here).

@@ -6,7 +6,7 @@ C through ``fmi2DoStep``: pythonfmu 0.7.0 takes any Python exception there for a
 slave, clears it (``PyErr_Clear``) and returns fmi2Fatal, so the master saw only "track FMU
 failed (fmi2DoStep returned status 4)" and the interrupt was lost.  :func:`catching_sigint`
 therefore installs a handler that first records the interrupt and then raises; whatever error
-the master meets after it (``KeyboardInterrupt``, or the :class:`railjoint.solvers.slave.SlaveError` of the
+the master meets after it (``KeyboardInterrupt``, or the :class:`railjoint.solvers.cosim.slave.SlaveError` of the
 slave it landed in) :func:`interrupted` tells the caller that the user asked to stop.
 
 :func:`deferred` holds an interrupt back over a few statements that must not be cut apart (the

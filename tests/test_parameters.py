@@ -1,4 +1,4 @@
-"""One source for every parameter (railjoint.parameters): the physics dataclasses, the scenario,
+"""One source for every parameter (railjoint.scenario.parameters): the physics dataclasses, the scenario,
 the FMUs' variables, units and DefaultExperiment, and the README's key table agree with it."""
 import dataclasses
 import importlib
@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from railjoint import parameters, scenario
+from railjoint import scenario
+from railjoint.scenario import parameters
 from railjoint_track.parameters import TrackParameters
 from railjoint_vehicle.vehicle import VehicleParameters
 
@@ -89,7 +90,7 @@ def test_a_parameter_marked_infinite_takes_inf():
 
 def test_readme_key_table_is_current():
     """The README's table between the markers is ``parameters.markdown_table()``; regenerate with
-    ``python -c "from railjoint import parameters; print(parameters.markdown_table())"``."""
+    ``python -c "from railjoint.scenario import parameters; print(parameters.markdown_table())"``."""
     text = (ROOT / "README.md").read_text()
     start, end = "<!-- parameters: begin -->\n", "<!-- parameters: end -->"
     assert start in text and end in text
@@ -143,7 +144,7 @@ def test_the_fmus_default_experiment_is_the_default_scenarios(slaves):
 
 
 def test_the_fmus_declare_the_contracts_units(slaves):
-    """check-fmu's units (railjoint.solvers.contract.UNITS) are the built-in FMUs' own."""
+    """check-fmu's units (railjoint.solvers.cosim.contract.UNITS) are the built-in FMUs' own."""
     from railjoint.solvers.cosim import contract
     for kind in ("vehicle", "contact"):
         declared = slaves[kind].UNITS

@@ -3,7 +3,7 @@
 Checks, each reported as a line with ``ok``, ``FAIL`` or ``note``:
 
 1. FMI validity (fmpy's model-description validation) and a co-simulation interface;
-2. the contract's variables with their causalities (``railjoint.solvers.contract``);
+2. the contract's variables with their causalities (``railjoint.solvers.cosim.contract``);
 3. units of the contract's variables, where declared, against docs/conventions.md, and a
    binary for this platform (``binaries/linux64/<model identifier>.so`` on Linux);
 4. rollback: ``fmi2GetFMUstate`` / ``fmi2SetFMUstate`` repeat a few steps bit for bit;
@@ -21,7 +21,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from .. import scenario
-from ..parameters import DEFAULT_EXPERIMENT
+from ..scenario.parameters import DEFAULT_EXPERIMENT
 from ..solvers.cosim import contract
 from railjoint_vehicle.vehicle import VehicleParameters, static_wheel_load
 

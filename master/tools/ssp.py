@@ -11,7 +11,7 @@ The package (a zip archive) holds:
   baseStepSize``, read by libcosim; SSP 1.0 itself has no step size);
 - ``resources/<FMU>.fmu``: the three FMUs the scenario runs (``railjoint.solvers.cosim.fmu_files``);
 - ``resources/<component>.ssv``: each component's parameter set :data:`PARAMETER_SET`: the
-  scenario's values (``railjoint.solvers.contract.parameters``) and the coupled static start: track
+  scenario's values (``railjoint.solvers.cosim.contract.parameters``) and the coupled static start: track
   ``initial_F1/F2 = P0``, vehicle ``initial_zw1/2`` as the master's
   :meth:`railjoint.solvers.cosim.CoupledFmus.initialize` computes them on real instances, and every
   connected input's start value at its static value (:func:`input_start_values`);
@@ -35,7 +35,7 @@ from xml.etree import ElementTree
 
 
 from ..errors import ScenarioError, SspError
-from ..helpers import atomic_path
+from ..atomic import atomic_path
 from ..solvers.cosim.contract import REQUIRED, parameters
 from ..results.run import COLUMNS
 from ..solvers.cosim.master import KINDS, coupled, fmu_files
@@ -75,7 +75,7 @@ def export_ssp(scenario: dict, fmus: dict, out_path) -> Path:
 
     ``fmus`` are the built FMUs (``{name: path}``, ``railjoint.tools.build.FMUS`` names); the scenario
     picks the track among them.  Instantiates the three FMUs once to compute the static start
-    (raises :class:`railjoint.solvers.slave.SlaveError` if one fails, ContractError if one breaks the
+    (raises :class:`railjoint.solvers.cosim.slave.SlaveError` if one fails, ContractError if one breaks the
     contract).  The archive is written to a temporary file beside ``out_path`` and moved into
     place: ``out_path`` is either the complete package or left as it was.
     """

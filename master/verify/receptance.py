@@ -24,7 +24,7 @@ from railjoint_track.parameters import TrackParameters
 class HarmonicTrack:
     """The FE track's dynamic stiffness ``D(w) = K + i w C - w^2 M`` in banded form.
 
-    Assembled once (:func:`railjoint_track.track.assemble`); each frequency then costs one
+    Assembled once (:func:`railjoint_track.assembly.assemble`); each frequency then costs one
     complex banded LU solve (LAPACK ``zgbsv`` via :func:`scipy.linalg.solve_banded`), O(n u^2)
     with half-bandwidth u = 4: about 0.3 ms for the default 811 DOFs.  ``D`` is complex symmetric,
     not Hermitian, so the general band solver is used.

@@ -3,7 +3,7 @@
 pythonfmu 0.7.0 keeps a global ``std::shared_ptr<PyState> pyState`` per library (the local
 symbol ``(anonymous namespace)::pyState``).  A library still loaded at ``exit()`` tore it down
 twice and corrupted the heap; ``Slave.close`` now resets it through the exported
-``finalizePythonInterpreter()`` (``railjoint.solvers.slave.release_interpreter_state``).  The observable:
+``finalizePythonInterpreter()`` (``railjoint.solvers.cosim.slave.release_interpreter_state``).  The observable:
 the 16 bytes of that pointer (object, control block), read from every pythonfmu library still
 mapped in the process, located by the library's ``.symtab``.
 
@@ -79,7 +79,7 @@ def pythonfmu_states() -> dict[str, tuple[int, int]]:
 PROBE = textwrap.dedent("""
     import atexit, json, sys
     sys.path.insert(0, {tests!r})
-    if {mode!r} in ("unclosed", "foreign"):  # registered before railjoint.solvers.slave's atexit,
+    if {mode!r} in ("unclosed", "foreign"):  # registered before railjoint.solvers.cosim.slave's atexit,
         atexit.register(lambda: print(json.dumps(sys.modules["test_exit_crash"].pythonfmu_states())))
     from test_exit_crash import pythonfmu_states
     from railjoint.solvers.cosim import contract

@@ -1,18 +1,18 @@
 """FMI 2.0 co-simulation adapter shared by the track FMUs (the only module here that imports
 pythonfmu; the physics modules do not).
 
-:class:`TrackSlave` wraps :class:`railjoint_track.track.TrackModel` under two moving wheels.
+:class:`TrackSlave` wraps :class:`railjoint_track.model.TrackModel` under two moving wheels.
 Each track FMU is a subclass in its own slave script (``railjoint_track_fmu``,
 ``railjoint_track_timoshenko_fmu``, ``railjoint_track_ballast_fmu``) that fixes the beam theory
 and the number of support layers and lists the parameters it exposes.
 
 Outputs: the rail under wheel j is ``zr_j = N(x_j) u + c(xi_j) F_j`` with the local deflection
-``c`` of the loaded element (:meth:`railjoint_track.track.TrackModel.step`), a direct
+``c`` of the loaded element (:meth:`railjoint_track.model.TrackModel.step`), a direct
 feedthrough of the inputs ``x_j`` and ``F_j``; ``vr_j = N(x_j) u'`` is the FE rail's velocity at
 the wheel's material point (without the local term's rate; nothing in the coupling uses it: the
 contact takes ``zr`` only), a direct feedthrough of ``x_j``.  The monitors depend on the state
 only: with a wheel in the monitor's element, ``z_rail_mon`` leaves out that element's own
-deflection under the wheel (the FE rail ``N u``, see :mod:`railjoint_track.track`).  After
+deflection under the wheel (the FE rail ``N u``, see ``docs/track.md``).  After
 ``fmi2DoStep`` the outputs belong to the inputs the step was taken with; inputs set later are
 followed on the next read (the wheel outputs are recomputed from the current state).
 

@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation slave: the two-layer Euler-Bernoulli track (the default track FMU).
 
 Rail of Hermite beam elements on rail pads, sleeper masses and support spring-dampers; a thin
-adapter over :class:`railjoint_track.track.TrackModel` (see :mod:`railjoint_track.adapter`).
+adapter over :class:`railjoint_track.model.TrackModel` (see :mod:`railjoint_track.adapter`).
 """
 from railjoint_track.adapter import (COMMON_PARAMETERS, TWO_LAYER_PARAMETERS, TrackSlave,
                                      WHEEL_FEEDTHROUGH, hold_globals, units)

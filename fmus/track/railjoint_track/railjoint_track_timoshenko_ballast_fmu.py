@@ -2,7 +2,7 @@
 
 The rail has shear deformation and rotary inertia; under each sleeper a ballast mass on the
 subgrade, with optional shear coupling between neighbouring ballast masses (Zhai's model).  A
-thin adapter over :class:`railjoint_track.track.TrackModel` (see :mod:`railjoint_track.adapter`).
+thin adapter over :class:`railjoint_track.model.TrackModel` (see :mod:`railjoint_track.adapter`).
 """
 from railjoint_track.adapter import (COMMON_PARAMETERS, THREE_LAYER_PARAMETERS, TIMOSHENKO_PARAMETERS,
                                      TrackSlave, WHEEL_FEEDTHROUGH, hold_globals, units)

@@ -2,7 +2,7 @@
 
 The rail has shear deformation and rotary inertia (``rail_shear_modulus``,
 ``rail_shear_coefficient``, ``rail_area``); pads, sleepers and supports as in the default track.
-A thin adapter over :class:`railjoint_track.track.TrackModel` (see :mod:`railjoint_track.adapter`).
+A thin adapter over :class:`railjoint_track.model.TrackModel` (see :mod:`railjoint_track.adapter`).
 """
 from railjoint_track.adapter import (COMMON_PARAMETERS, TIMOSHENKO_PARAMETERS, TWO_LAYER_PARAMETERS,
                                      TrackSlave, WHEEL_FEEDTHROUGH, hold_globals, units)

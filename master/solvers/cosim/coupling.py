@@ -6,7 +6,7 @@ exchange buffer (:data:`EXCHANGE`), makes the prebuilt FMI calls of one evaluati
 the number of coupling iterations it took, the contact forces of the end of the step left in
 the buffer; ``advance(start, stop, h, iterations, shift)`` runs steps ``start .. stop - 1``,
 step ``n`` from ``t = (n + shift) h``, and records one row per step (:meth:`Scheme.advance`).
-``shift`` is 0 for a run in one step size; after a coarse approach (:mod:`railjoint.schedule`)
+``shift`` is 0 for a run in one step size; after a coarse approach (:mod:`railjoint.scenario.schedule`)
 it puts the fine steps' times on their grid.
 
 - :class:`Iterative`: save both states, predict the forces, step, evaluate the contact, restore
@@ -51,7 +51,7 @@ class Scheme:
         self.run = system.run  # the FMI calls' runner (:func:`.slave.run_calls`): no fmpy import here
 
     def start_phase(self, n: int, h: float) -> None:
-        """Macro steps of ``h`` from step ``n`` on (:mod:`railjoint.schedule`)."""
+        """Macro steps of ``h`` from step ``n`` on (:mod:`railjoint.scenario.schedule`)."""
         self.system.step_size.value = h
 
     def advance(self, start: int, stop: int, h: float, iterations, shift: int = 0) -> None:
