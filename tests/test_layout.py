@@ -66,3 +66,38 @@ def test_imports_point_down(path):
     name = _name(path)
     upward = [t for t in _imports(path, name) if LAYER.get(t, -1) > LAYER[name]]
     assert upward == [], f"{name} (layer {LAYER[name]}) imports {upward}"
+
+
+def _cycle(graph: dict) -> list:
+    """One import cycle of ``graph`` (module -> imported modules) as a path, or ``[]``."""
+    state, path = {}, []
+
+    def visit(node):
+        state[node] = "open"
+        path.append(node)
+        for target in graph.get(node, ()):
+            if state.get(target) == "open":
+                return path[path.index(target):] + [target]
+            if target not in state and (found := visit(target)):
+                return found
+        state[node] = "done"
+        path.pop()
+        return []
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return []
+
+
+def test_no_import_cycle():
+    graph = {_name(p): {t for t in _imports(p, _name(p)) if t in LAYER and t != _name(p)} for p in MODULES}
+    # a package imports its own modules (its __init__ re-exports): not a cycle of the layout
+    graph = {name: {t for t in targets if not t.startswith(f"{name}.") or not name}
+             for name, targets in graph.items()}
+    assert _cycle(graph) == []
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) == []

@@ -310,6 +310,7 @@ def test_warm_kernels_compiles_in_the_parent_and_never_raises():
     (one version serves every track); a case that cannot run is skipped (it fails in its own
     row).  In a fresh process, so that nothing else compiled them first."""
     code = """if True:
+        from railjoint import scenario
         from railjoint.batch import sweep
         from railjoint.solvers.monolithic import compiled_loop
         from railjoint_track import kernels
