@@ -46,6 +46,7 @@ def table(solver: str, steps: str, start, unchecked: bool) -> list[str]:
     lines = ["| approach_step [s] | macro steps | P1 (1) [kN] | P2 (1) [kN] | max force (1) [kN] "
              "| P1 (2) [kN] | P2 (2) [kN] | max force (2) [kN] | largest relative difference to the fine run |",
              "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    print("\n".join(lines), flush=True)
     reference = None
     for text in steps.split(","):
         simulation = {"approach_step": float(text), "solver": solver, "check_step": not unchecked}
