@@ -26,7 +26,7 @@ The limits (docs/limits.md gives the measurements behind each number):
 - **Approach step** (``simulation.approach_step = H``, :mod:`railjoint.scenario.schedule`): the level rail
   before the joint excites the track at the sleeper-passing frequency ``V / s`` (46 Hz at
   100 km/h), which H must sample ``APPROACH_SAMPLES_PER_SLEEPER`` = 20 times a period:
-  ``H <= s / (20 V)``, 1.08 ms on the default scenario (``python bench/approach.py --steps
+  ``H <= s / (20 V)``, 1.08 ms on the default scenario (``python docs/investigations/approach.py --steps
   0,1e-4,1e-3,5e-3 --unchecked``: P1, P2 and the largest force within 9.8e-6 of the fine run's at
   1e-3 s, 3.5e-4 at 5e-3 s).  Also the lagged couplings' limit above.
 - **Joint travel**: the wheel moves ``V h`` per step; the dip must span
