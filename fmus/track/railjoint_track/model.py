@@ -38,18 +38,6 @@ from .parameters import TrackParameters, sleeper_values
 _state_ids = itertools.count()
 
 
-def _compiled_entry(kernel, args):
-    """The compiled function numba's dispatcher ``kernel`` runs for ``args``' types, called
-    directly: the dispatcher's type resolution costs about 3 us a call for the fused step's
-    tuple of 26 arrays (measured 8.3 against 5.2 us for the whole call).  The caller must pass
-    arguments of the same types (:meth:`TrackModel._fused_step` checks the identity of the
-    arrays it does not own); a kernel that is not a numba dispatcher is returned as it is."""
-    try:
-        return kernel.overloads[tuple(kernel.typeof_pyval(a) for a in args)].entry_point
-    except (AttributeError, KeyError):
-        return kernel
-
-
 def _step_geometry(mesh: TrackMesh) -> tuple:
     """``(element_dofs, mesh, nodes, table)``: the mesh as the fused step's geometry takes it
     (:func:`railjoint_track.kernels.wheel_geometry`): the values ``TrackMesh.element_at`` gives,
@@ -95,7 +83,6 @@ class TrackModel:
         self._phi = self.mesh.phi  # None: Euler-Bernoulli (Hermite shape functions)
         self._geometry = _step_geometry(self.mesh)
         self._step_arrays = None  # the fused step's arrays (kernels track_step), per h and wheels
-        self._bound_step = None   # (state, load_peaks, arrays, the compiled entry for them)
         self._setup_loads(nearest)
         self._setup_gaps(M, C, K)
 
@@ -449,7 +436,7 @@ class TrackModel:
         entered another element), the free response unless cached for this start state and h,
         the commit, the outputs with the local deflection into ``_outputs`` and, if ``record``,
         the load recording (:meth:`record_loads`) and the FMU outputs into ``_report``."""
-        h = float(h)  # the bound compiled entry takes a float64 (an int h would truncate there)
+        h = float(h)
         if h != self._step_size:
             self._prepare(h)
         if len(positions) != self._wheels:
@@ -460,14 +447,7 @@ class TrackModel:
         self._free_key = key  # of the start state, restorable
         inputs = self._inputs
         inputs[0], inputs[1] = positions, forces
-        bound = self._bound_step
-        if bound is not None and bound[0] is self.state and bound[1] is self.load_peaks and bound[2] is arrays:
-            bound[3](self.state, h, fresh, inputs, arrays, self.load_peaks, record)
-        else:
-            args = (self.state, h, fresh, inputs, arrays, self.load_peaks, record)
-            kernels.track_step(*args)  # through numba's dispatcher: compiles, checks types
-            self._bound_step = (self.state, self.load_peaks, arrays,
-                                _compiled_entry(kernels.track_step, args))
+        kernels.track_step(self.state, h, fresh, inputs, arrays, self.load_peaks, record)
         self._positions = tuple(positions)  # the geometry arrays are of these positions now
         self.state_id = next(_state_ids)
 
