@@ -38,6 +38,14 @@ from .parameters import TrackParameters, sleeper_values
 _state_ids = itertools.count()
 
 
+#: Relative difference below which a step size is taken as the one ``K_eff`` is factored for
+#: (and reuses its factor): a host that passes ``t(n+1) - t(n)`` gives steps that differ by
+#: round-off, about 1e-16 relative, and each distinct value would factorize ``K_eff`` again.  A
+#: step 1e-9 relative longer or shorter moves the state by far less than the average-acceleration
+#: scheme's own error per step, a period error of ``(omega h)^2 / 12``: 3e-4 at 1 kHz and 2e-5 s.
+STEP_TOLERANCE = 1e-9
+
+
 def _step_geometry(mesh: TrackMesh) -> tuple:
     """``(element_dofs, mesh, nodes, table)``: the mesh as the fused step's geometry takes it
     (:func:`railjoint_track.kernels.wheel_geometry`): the values ``TrackMesh.element_at`` gives,
@@ -311,8 +319,17 @@ class TrackModel:
             self._free += self._gap_response
         self._free_key = (self.state_id, h, self.contact)
 
+    def _factored(self, h: float) -> float:
+        """``h`` [s], or the step size ``K_eff`` is factored for when ``h`` lies within
+        :data:`STEP_TOLERANCE` of it (then that one is taken: factor and step agree)."""
+        factored = self._step_size
+        if factored is not None and abs(h - factored) <= STEP_TOLERANCE * factored:
+            return factored
+        return h
+
     def _respond(self, h: float, positions) -> None:
         """The free response and the affine response at the points, unless cached."""
+        h = self._factored(h)
         if self._ready(h, positions):
             self._free_response(h)
         key = (self.state_id, h, self.contact, self._positions)
@@ -360,6 +377,7 @@ class TrackModel:
         table), the load map :func:`railjoint_track.kernels.record_loads` takes (CSR
         ``indptr``, ``indices``, ``values``, ``[sleepers, monitor sleeper]``, the monitor's
         loads), the monitor point and sleeper."""
+        h = self._factored(h)
         if h != self._step_size:
             self._prepare(h)
         diagonals, offsets, sources, _ = self._operator
@@ -388,6 +406,7 @@ class TrackModel:
         """
         if self._gaps is None:
             return self._step(h, positions, forces)
+        h = self._factored(h)
         start, start_id = self.state.copy(), self.state_id
         self._step_contact()
         first, tried = self.contact, []
@@ -436,7 +455,7 @@ class TrackModel:
         entered another element), the free response unless cached for this start state and h,
         the commit, the outputs with the local deflection into ``_outputs`` and, if ``record``,
         the load recording (:meth:`record_loads`) and the FMU outputs into ``_report``."""
-        h = float(h)
+        h = self._factored(float(h))
         if h != self._step_size:
             self._prepare(h)
         if len(positions) != self._wheels:

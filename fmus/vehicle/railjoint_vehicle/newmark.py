@@ -13,6 +13,11 @@ composed into one affine product, the form the vehicle model steps with.
 """
 import numpy as np
 
+#: Relative difference below which a step size is taken as the one the affine map was formed for
+#: (hosts that pass ``t(n+1) - t(n)`` give steps that differ by round-off; see the track's
+#: ``STEP_TOLERANCE``).
+STEP_TOLERANCE = 1e-9
+
 
 class AverageAcceleration:
     """Dense average-acceleration stepper; ``state`` is a (3, n) array ``[u, v, a]``.

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .newmark import NewmarkAffine
+from .newmark import STEP_TOLERANCE, NewmarkAffine
 
 GRAVITY = 9.81  # [m/s^2]
 #: The degrees of freedom, in the order of ``q`` (and of each row of ``VehicleModel.state``).
@@ -157,8 +157,9 @@ class VehicleModel:
     def newmark(self, step_size: float) -> NewmarkAffine:
         """The Newmark step of size h as one affine map ``s1 = A s0 + b + W F`` of the state
         ``s = [q, q', q'']`` (flattened) and the contact forces ``F = (F1, F2)``; the wheels'
-        rows of W are minus their block of ``K_eff^-1`` (their compliance in the step)."""
-        if self._step is None or self._step.step_size != step_size:
+        rows of W are minus their block of ``K_eff^-1`` (their compliance in the step).  A step
+        within :data:`~railjoint_vehicle.newmark.STEP_TOLERANCE` of the last one reuses its map."""
+        if self._step is None or abs(step_size - self._step.step_size) > STEP_TOLERANCE * self._step.step_size:
             wheels = np.zeros((5, 2))  # -B: the contact forces push the wheels up
             wheels[WHEEL_DOFS[0], 0] = wheels[WHEEL_DOFS[1], 1] = -1.0
             self._step = NewmarkAffine(self.mass, self.damping, self.stiffness, step_size,
