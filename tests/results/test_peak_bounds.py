@@ -4,8 +4,9 @@ rail's P1 is the first impact peak (docs/peaks.md).
 
 The cases are the studies' own (``Study.build`` at the default grids) run with the monolithic
 solver (the same physics as the co-simulation, tests/solvers/test_monolithic.py): every case when
-``RAILJOINT_ALL_CASES=1`` (170 runs, about a minute), else every third case of each study, which
-still spans each grid's ends (about 20 s).
+``RAILJOINT_ALL_CASES=1`` (170 runs, about a minute), else every third case of each study (every
+sixth of the hanging sleepers', whose runs take the monolithic solver's Python loop, 2-3 s each)
+and its last, which still spans each grid's ends (about 15 s).
 """
 import os
 from pathlib import Path
@@ -30,7 +31,8 @@ def _study_cases(name):
     options = dict(study.options)  # the speed comparison's vehicles: absolute package paths
     run = StudyRun(study, scenario.load(None, [MONOLITHIC]), options, Path("unused"))
     cases = study.build(run)
-    return cases if ALL else cases[::3] + cases[-1:]
+    every = 6 if name == "hanging-sleepers" else 3
+    return cases if ALL else cases[::every] + cases[-1:]
 
 
 CASES = [(name, i, case) for name in studies.STUDIES if name != "formulas"
