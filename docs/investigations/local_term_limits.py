@@ -8,14 +8,13 @@ the lagged-loop gain ``max_xi c(xi) k_H(F)``.  Writes ``docs/investigations/loca
 
     .venv/bin/python docs/investigations/local_term_limits.py
 """
-import time
 from pathlib import Path
 
 import numpy as np
 import scipy.linalg as sl
 
 from railjoint import scenario
-from railjoint.atomic import write_atomic
+from pages import write_page  # docs/investigations/pages.py, beside this script
 from railjoint.results.peaks import wheel_peaks
 from railjoint.solvers import monolithic
 from railjoint_track.beam import (element_mass, element_stiffness, timoshenko_mass, timoshenko_phi,
@@ -136,9 +135,7 @@ def page() -> str:
 
 
 def main() -> None:
-    started = time.perf_counter()
-    write_atomic(PAGE, page().encode())
-    print(f"wrote {PAGE} in {time.perf_counter() - started:.0f} s")
+    write_page(PAGE, page)
 
 
 if __name__ == "__main__":

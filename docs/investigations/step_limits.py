@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from railjoint import scenario
-from railjoint.atomic import write_atomic
+from pages import write_page  # docs/investigations/pages.py, beside this script
 from railjoint.simulation import simulate
 
 PAGE = Path(__file__).with_suffix(".md")
@@ -99,9 +99,7 @@ def page() -> str:
 
 
 def main() -> None:
-    started = time.perf_counter()
-    write_atomic(PAGE, page().encode())
-    print(f"wrote {PAGE} in {time.perf_counter() - started:.0f} s")
+    write_page(PAGE, page)
 
 
 if __name__ == "__main__":
