@@ -1,4 +1,5 @@
 """The FMUs: build, FMI validation, standalone runs, rollback exactness, fatal errors."""
+import math
 import zipfile
 
 import numpy as np
@@ -155,6 +156,63 @@ def test_rollback_is_bit_identical(fmus, name, inputs, outputs):
         slave.discard(state)
     finally:
         slave.close()
+
+
+@pytest.mark.parametrize("name", ["vehicle", "track", "contact"])
+def test_a_bad_step_is_refused_and_leaves_the_state(fmus, name):
+    """doStep with h <= 0, a non-finite h or a non-finite input: fmi2Discard (pythonfmu 0.7.0
+    has no fmi2Error for a slave) with the reason in the FMU's log, and the state as it was:
+    the next valid steps give the outputs of a run without the refused calls."""
+    kind = _kind(name)
+    inputs = {"vehicle": ("F1", "F2"), "track": ("x1", "x2", "F1", "F2"),
+              "contact": ("x1", "x2", "zw1", "zw2", "zr1", "zr2")}[kind]
+    load = {"vehicle": (1.3e5, 0.9e5), "track": (20.01, 18.21, 1.3e5, 0.9e5),
+            "contact": (20.0, 18.2, -1e-3, -1e-3, -1.2e-3, -1.2e-3)}[kind]
+    outputs = {"contact": ("F1", "F2")}.get(kind, contract.REQUIRED[kind]["output"])
+
+    def run(refused):
+        slave = _started(fmus, name)
+        try:
+            set_inputs, get_outputs = slave.batch(inputs), slave.batch(outputs)
+            h = 2e-5
+            for n in range(3):
+                set_inputs.set(load)
+                slave.do_step(n * h, h, True)
+            for step, values in refused:
+                set_inputs.set(values)
+                with pytest.raises(SlaveError, match="doStep refused") as error:
+                    slave.do_step(3 * h, step, True)
+                assert not error.value.fatal and "status 2" in str(error.value)
+            set_inputs.set(load)
+            slave.do_step(3 * h, h, True)
+            return list(get_outputs.get())
+        finally:
+            slave.close()
+
+    nan_input = (math.nan,) + load[1:]
+    refused = [(-1e-3, load), (0.0, load), (math.nan, load), (math.inf, load), (2e-5, nan_input)]
+    assert run(refused) == run([])
+
+
+@pytest.mark.parametrize("name, parameter, value, message", [
+    ("track", "rail_mass", math.inf, r"rail_mass must be finite, in \[10, 200\] kg/m, got inf"),
+    ("track", "rail_youngs_modulus", 1e300, r"rail_youngs_modulus must lie in \[1e\+10, 1e\+12\] Pa"),
+    ("vehicle", "speed", math.inf, r"speed must be finite, in \[0, 150\] m/s, got inf"),
+    ("contact", "hertz_constant", math.inf, r"hertz_constant must be finite"),
+    ("contact", "joint.depth", 0.5, r"joint.depth must lie in \[0, 0.02\] m, got 0.5"),
+])
+def test_a_parameter_outside_its_range_stops_the_initialization(fmus, name, parameter, value, message):
+    """The FMU checks its parameters against the scenario's ranges (the dataclasses' bounds):
+    a host that skips the master's checks gets the variable and its range in the error."""
+    kind = _kind(name)
+    slave = Slave(fmus[name], kind, contract.REQUIRED[kind])
+    try:
+        slave.setup(0.0, 1.0)
+        slave.set_parameters({parameter: value})
+        with pytest.raises(SlaveError, match=message):
+            slave.exit_initialization()
+    finally:
+        slave.close(failed=True)
 
 
 def test_python_exception_is_fatal_with_its_message(fmus):

@@ -17,6 +17,21 @@ def _parameter(default, unit, minimum, maximum, description, **more):
                                             "description": description, **more})
 
 
+def bound_problem(value, metadata) -> str | None:
+    """Why ``value`` lies outside a field's bounds (``metadata``: ``minimum``, ``maximum``,
+    ``unit``; ``exclusive``: the minimum excluded; ``infinite``: inf allowed), or None; a value
+    without numeric bounds (a string, a boolean, a list) is not checked here."""
+    if "minimum" not in metadata or isinstance(value, (bool, str, list, tuple)):
+        return None
+    low, high, exclusive = metadata["minimum"], metadata["maximum"], metadata.get("exclusive", False)
+    text = f"{'(' if exclusive else '['}{low:g}, {high:g}] {metadata['unit']}".rstrip()
+    if math.isnan(value) or (math.isinf(value) and not metadata.get("infinite", False)):
+        return f"must be finite, in {text}, got {value}"
+    if not ((value > low if exclusive else value >= low) and value <= high):
+        return f"must lie in {text}, got {value}"
+    return None
+
+
 @dataclass(frozen=True)
 class ContactParameters:
     """The Hertz contact: ``hertz_constant`` G [m/N^(2/3)], ``4.57e-8 R^-0.149`` for R = 0.42 m."""

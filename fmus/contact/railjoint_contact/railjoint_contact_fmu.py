@@ -7,15 +7,18 @@ may read them right after ``fmi2SetReal`` at the same communication point (docs/
 The profile is built from the parameters when an output is first read after a parameter changed
 (in initialization mode), and at ``fmi2ExitInitializationMode``, which refuses invalid ones.
 """
+import math
 from dataclasses import fields
 from operator import itemgetter
 
 from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave,
                        Fmi2Variability, Integer, Real, String)
+from pythonfmu.enums import Fmi2Status
 
 from railjoint_contact.geometry import RailProfile
 from railjoint_contact.hertz import hertz_force, joint_angle
-from railjoint_contact.parameters import ContactParameters, IrregularityParameters, JointParameters
+from railjoint_contact.parameters import (ContactParameters, IrregularityParameters, JointParameters,
+                                          bound_problem)
 from railjoint_contact.script_globals import hold_globals
 
 hold_globals(globals())  # pythonfmu 0.7.0 workaround, see railjoint_contact.script_globals
@@ -162,15 +165,19 @@ class RailjointContact(Fmi2Slave):
             self._dirty = True
 
     def exit_initialization_mode(self):
-        if not self.values["hertz_constant"] > 0.0:
-            raise ValueError(f"hertz_constant must be > 0, got {self.values['hertz_constant']}")
-        if not self.values["joint.length"] > 0.0:
-            raise ValueError(f"joint.length must be > 0, got {self.values['joint.length']}")
+        for name, item in _ALL.items():  # the scenario's ranges (one table: the dataclasses)
+            problem = bound_problem(self.values[name], item.metadata)
+            if problem:
+                raise ValueError(f"{name} {problem}")
         self._dirty = True
         self._evaluate()  # builds the profile: raises (fmi2Fatal) naming a bad parameter
         self._initialized = True
 
     def do_step(self, current_time, step_size):
+        if not (0.0 < step_size < math.inf and math.isfinite(sum(_inputs(self.values)))):
+            self.log(f"doStep refused: the step {step_size!r} s must be finite and > 0, the inputs "
+                     f"finite ({dict(zip(INPUTS, _inputs(self.values)))})", Fmi2Status.error)
+            return False  # pythonfmu 0.7.0: fmi2Discard (a Python exception would be fmi2Fatal)
         if self._dirty:  # else the outputs already follow the inputs (set_real evaluated them)
             self._evaluate()
         return True

@@ -37,6 +37,7 @@ from pathlib import Path
 
 from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave,
                        Fmi2Variability, Integer, Real, String)
+from pythonfmu.enums import Fmi2Status
 
 from .model import TrackModel
 from .parameters import TrackParameters, check_track_parameters, parse_sleepers
@@ -242,6 +243,11 @@ class TrackSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         v = self.values
         x1, x2 = v["x1"], v["x2"]
+        if not (0.0 < step_size < math.inf and math.isfinite(x1 + x2 + v["F1"] + v["F2"])):
+            self.log(f"doStep refused, the state unchanged: the step {step_size!r} s must be finite and "
+                     f"> 0, the inputs finite (x1 = {x1!r}, x2 = {x2!r} m, F1 = {v['F1']!r}, "
+                     f"F2 = {v['F2']!r} N)", Fmi2Status.error)
+            return False  # pythonfmu 0.7.0: fmi2Discard (a Python exception would be fmi2Fatal)
         if not (0.0 <= x1 <= self._length and 0.0 <= x2 <= self._length):
             self._check_positions()
         # the step and the load recording, one compiled call: every output, in OUTPUTS' order

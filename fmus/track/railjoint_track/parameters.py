@@ -291,6 +291,21 @@ def _check_joint_and_sleepers(p: TrackParameters) -> None:
             raise TrackParameterError("sleeper", f"{label}: gap must be finite and >= 0 m, got {item.gap}")
 
 
+def bound_problem(value, metadata) -> str | None:
+    """Why ``value`` lies outside a field's bounds (``metadata``: ``minimum``, ``maximum``,
+    ``unit``; ``exclusive``: the minimum excluded; ``infinite``: inf allowed), or None; a value
+    without numeric bounds (a string, a boolean, a list) is not checked here."""
+    if "minimum" not in metadata or isinstance(value, (bool, str, list, tuple)):
+        return None
+    low, high, exclusive = metadata["minimum"], metadata["maximum"], metadata.get("exclusive", False)
+    text = f"{'(' if exclusive else '['}{low:g}, {high:g}] {metadata['unit']}".rstrip()
+    if math.isnan(value) or (math.isinf(value) and not metadata.get("infinite", False)):
+        return f"must be finite, in {text}, got {value}"
+    if not ((value > low if exclusive else value >= low) and value <= high):
+        return f"must lie in {text}, got {value}"
+    return None
+
+
 def check_track_parameters(p: TrackParameters) -> None:
     """Raise ``ValueError`` naming the first parameter outside its allowed range.
 
@@ -322,3 +337,7 @@ def check_track_parameters(p: TrackParameters) -> None:
     if not 0.0 <= p.monitor_position <= p.length:
         raise TrackParameterError("monitor_position", f"must lie in [0, {p.length}] m, got {p.monitor_position}")
     _check_joint_and_sleepers(p)
+    for item in fields(p):  # the rest of each field's bounds (the scenario's ranges: one table)
+        problem = bound_problem(getattr(p, item.name), item.metadata)
+        if problem:
+            raise TrackParameterError(item.name, problem)

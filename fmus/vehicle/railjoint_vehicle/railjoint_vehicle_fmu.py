@@ -6,10 +6,12 @@ A thin adapter over :class:`railjoint_vehicle.vehicle.VehicleModel`.  The FMU st
 initialization mode.  ``fmi2GetFMUstate`` saves the hidden
 numpy state, so a master can roll back and repeat a step exactly.
 """
+import math
 from dataclasses import fields
 from operator import itemgetter
 
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
 
 from railjoint_vehicle.vehicle import (VehicleModel, VehicleParameters, check_vehicle_parameters,
                                        static_state, static_wheel_load)
@@ -140,8 +142,14 @@ class RailjointVehicle(Fmi2Slave):
         self._publish()
 
     def do_step(self, current_time, step_size):
+        forces = (self.values["F1"], self.values["F2"])
+        if not (0.0 < step_size < math.inf and math.isfinite(forces[0] + forces[1] + current_time)):
+            self.log(f"doStep refused, the state unchanged: the step {step_size!r} s must be finite and "
+                     f"> 0, the time {current_time!r} s and the inputs finite (F1 = {forces[0]!r}, "
+                     f"F2 = {forces[1]!r} N)", Fmi2Status.error)
+            return False  # pythonfmu 0.7.0: fmi2Discard (a Python exception would be fmi2Fatal)
         self.model.time = current_time
-        self.model.step(step_size, (self.values["F1"], self.values["F2"]))
+        self.model.step(step_size, forces)
         self._publish()
         return True
 

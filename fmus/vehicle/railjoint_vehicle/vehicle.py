@@ -14,7 +14,7 @@ state with unstretched springs; gravity acts on every mass; the contact forces `
     M q'' + C q' + K q = M_g g - B F,    B = [[0, 0, 0, 1, 0], [0, 0, 0, 0, 1]]^T
 """
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -52,6 +52,21 @@ class VehicleParameters:
                                        allowed="both wheels on the track")
 
 
+def bound_problem(value, metadata) -> str | None:
+    """Why ``value`` lies outside a field's bounds (``metadata``: ``minimum``, ``maximum``,
+    ``unit``; ``exclusive``: the minimum excluded; ``infinite``: inf allowed), or None; a value
+    without numeric bounds (a string, a boolean, a list) is not checked here."""
+    if "minimum" not in metadata or isinstance(value, (bool, str, list, tuple)):
+        return None
+    low, high, exclusive = metadata["minimum"], metadata["maximum"], metadata.get("exclusive", False)
+    text = f"{'(' if exclusive else '['}{low:g}, {high:g}] {metadata['unit']}".rstrip()
+    if math.isnan(value) or (math.isinf(value) and not metadata.get("infinite", False)):
+        return f"must be finite, in {text}, got {value}"
+    if not ((value > low if exclusive else value >= low) and value <= high):
+        return f"must lie in {text}, got {value}"
+    return None
+
+
 def check_vehicle_parameters(p: VehicleParameters) -> None:
     """Raise ``ValueError`` naming the first parameter outside its allowed range."""
     for name in ("carbody_mass", "bogie_mass", "bogie_pitch_inertia", "wheelset_mass",
@@ -61,6 +76,10 @@ def check_vehicle_parameters(p: VehicleParameters) -> None:
     for name in ("primary_damping", "secondary_damping", "speed"):
         if not getattr(p, name) >= 0.0:
             raise ValueError(f"{name} must be >= 0, got {getattr(p, name)}")
+    for item in fields(p):  # the rest of each field's bounds (the scenario's ranges: one table)
+        problem = bound_problem(getattr(p, item.name), item.metadata)
+        if problem:
+            raise ValueError(f"{item.name} {problem}")
 
 
 def static_wheel_load(p: VehicleParameters) -> float:
