@@ -7,7 +7,10 @@ bundles its slave script (``railjoint_<name>_fmu``, unique per FMU) and its phys
 FMUs), is built with ``canGetAndSetFMUstate``, and gets its model description completed after
 pythonfmu:
 
+- the ``version`` of the railjoint package;
 - units (``UnitDefinitions`` and the ``unit`` of every Real) from the slave's ``UNITS`` table;
+- ``min`` and ``max`` of every parameter with finite bounds, from the physics dataclasses (the
+  scenario's ranges, which the FMUs also check at ``exitInitializationMode``);
 - ``ModelStructure/InitialUnknowns``, which pythonfmu never writes: the outputs are
   ``initial="calculated"`` (their initial values follow the parameters and inputs) and the
   calculated parameters, all listed there as FMI 2.0 section 2.2.8 requires;
@@ -21,7 +24,9 @@ machine, into the kernel cache (:mod:`railjoint_track.jit_cache`) that the insta
 every FMU's copy share.
 """
 import hashlib
+import math
 import importlib
+from importlib import metadata
 import os
 import shutil
 import sys
@@ -67,9 +72,19 @@ def slave_script(name: str) -> Path:
     return package_dir(FMUS[name][0]) / f"railjoint_{name}_fmu.py"
 
 
+def package_version() -> str:
+    """The installed railjoint distribution's version (the FMUs' ``version``)."""
+    try:
+        return metadata.version("railjoint")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        return "0+unknown"
+
+
 def source_hash() -> str:
-    """Hash of every source file that goes into the FMUs, and of the pythonfmu version."""
-    digest = hashlib.sha256(pythonfmu.__version__.encode())
+    """Hash of every source file that goes into the FMUs, of this builder, the package version
+    and the pythonfmu version."""
+    digest = hashlib.sha256(f"{pythonfmu.__version__} {package_version()}".encode())
+    digest.update(Path(__file__).read_bytes())
     for kind in KINDS:
         for path in sorted(package_dir(kind).rglob("*.py")):
             digest.update(path.name.encode())
@@ -124,7 +139,9 @@ def complete_model_description(model_description: bytes, units: dict[str, str],
     """Add units, the InitialUnknowns that pythonfmu leaves out, and the outputs' dependencies
     (``feedthrough``: True all inputs, False none, or ``{output: (input, ...)}``)."""
     root = ElementTree.fromstring(model_description)
+    root.set("version", package_version())
     _add_units(root, units)
+    _add_bounds(root, parameter_bounds())
     _add_initial_unknowns(root)
     if feedthrough is not True:
         _add_dependencies(root, feedthrough or {})
@@ -157,6 +174,38 @@ def _add_initial_unknowns(root: ElementTree.Element) -> None:
         unknowns = ElementTree.SubElement(structure, "InitialUnknowns")
         for index in indices:
             ElementTree.SubElement(unknowns, "Unknown", index=index)
+
+
+def parameter_bounds() -> dict[str, tuple[float, float]]:
+    """FMU variable name -> ``(minimum, maximum)`` of every parameter field with bounds in the
+    physics dataclasses (vehicle, track, contact, joint, irregularity)."""
+    from dataclasses import fields
+
+    from railjoint_contact.parameters import ContactParameters, IrregularityParameters, JointParameters
+    from railjoint_track.parameters import TrackParameters
+    from railjoint_vehicle.vehicle import VehicleParameters
+    tables = ((VehicleParameters, ""), (TrackParameters, ""), (ContactParameters, ""),
+              (JointParameters, "joint."), (IrregularityParameters, "irregularity."))
+    return {prefix + f.name: (f.metadata["minimum"], f.metadata["maximum"])
+            for cls, prefix in tables for f in fields(cls) if "minimum" in f.metadata}
+
+
+def _add_bounds(root: ElementTree.Element, bounds: dict[str, tuple[float, float]]) -> None:
+    """``min`` and ``max`` (where finite) on the Real and Integer parameters named in ``bounds``."""
+    for variable in root.iter("ScalarVariable"):
+        if variable.get("causality") != "parameter" or variable.get("name") not in bounds:
+            continue
+        element = variable.find("Real")
+        if element is None:
+            element = variable.find("Integer")
+        if element is None:
+            continue
+        integer = element.tag == "Integer"
+        for attribute, value in zip(("min", "max"), bounds[variable.get("name")]):
+            if integer and -2**31 <= value < 2**31:  # xs:int; a wider bound is left out
+                element.set(attribute, str(int(value)))
+            elif not integer and math.isfinite(value):
+                element.set(attribute, repr(float(value)))
 
 
 def _add_units(root: ElementTree.Element, units: dict[str, str]) -> None:

@@ -37,6 +37,23 @@ def test_fmu_declares_units_and_rollback(fmus, name):
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_fmu_states_its_version_and_the_scenario_ranges(fmus, name):
+    """modelDescription's version is the package's; every parameter with finite bounds in the
+    physics dataclasses declares them as min/max (the ranges the FMU checks at initialization)."""
+    md = read_model_description(str(fmus[name]))
+    assert md.version == build.package_version()
+    bounds = build.parameter_bounds()
+    declared = {v.name: (v.type, v.min, v.max) for v in md.modelVariables
+                if v.causality == "parameter" and v.name in bounds and v.type in ("Real", "Integer")}
+    assert declared, name
+    for variable, (kind, low, high) in declared.items():
+        expected = bounds[variable]
+        for given, bound in ((low, expected[0]), (high, expected[1])):
+            writable = math.isfinite(bound) and (kind == "Real" or abs(bound) < 2**31)  # xs:int
+            assert (float(given) if writable else given) == (bound if writable else None), variable
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_fmu_runs_alone_in_simulate_fmu(fmus, name):
     result = simulate_fmu(str(fmus[name]), stop_time=0.002, step_size=2e-5)
     assert len(result) == 101
