@@ -15,7 +15,7 @@ LAYERS = [
     {"scenario", "scenario.load", "formulas"},
     {"results.run", "verify.receptance"},
     {"solvers.cosim.acceleration", "solvers.cosim.slave", "solvers.cosim.contract", "solvers.cosim.coupling",
-     "tools.build", "tools.hosts", "solvers.monolithic_loop", "results.figure"},
+     "tools.fmudoc", "tools.build", "tools.hosts", "solvers.monolithic_loop", "results.figure"},
     {"solvers.cosim.master", "solvers.monolithic", "results.summary"},
     {"simulation"},
     {"tools.fmucheck", "tools.ssp", "verify.statics", "verify.limits", "verify.checks", "verify.peak_checks",

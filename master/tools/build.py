@@ -39,6 +39,7 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from ..atomic import atomic_path
+from . import fmudoc
 
 KINDS = ("vehicle", "track", "contact")  # the physics packages
 #: FMU name -> (physics package, model identifier = slave class name)
@@ -116,22 +117,37 @@ def build_fmu(name: str, out_dir: Path) -> Path:
             module = importlib.import_module(script.stem)
             units, feedthrough = module.UNITS, getattr(module, "FEEDTHROUGH", True)
             target = out_dir / built.name
-            _rewrite_model_description(built, target, units, feedthrough)
+            _rewrite_model_description(built, target, units, feedthrough,
+                                       (FMUS[name][0], module.__doc__ or ""))
     finally:
         sys.path[:] = saved_path  # pythonfmu leaves the script folder on sys.path
     return target
 
 
 def _rewrite_model_description(source: Path, target: Path, units: dict[str, str],
-                               feedthrough: bool | dict = True) -> None:
-    """Copy the FMU archive with units added to ``modelDescription.xml`` (atomic replace)."""
+                               feedthrough: bool | dict = True, documented=None) -> None:
+    """Copy the FMU archive with ``modelDescription.xml`` completed (atomic replace) and, for
+    ``documented = (physics package, slave docstring)``, what a host needs in its description
+    and ``documentation/index.html`` (:mod:`railjoint.tools.fmudoc`)."""
     with (atomic_path(target) as partial, zipfile.ZipFile(source) as zin,
           zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zout):
         for item in zin.infolist():
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 data = complete_model_description(data, units, feedthrough)
-            zout.writestr(item, data)
+                if documented:
+                    data = _document(zout, data, *documented)
+            if not item.filename.startswith("documentation/"):
+                zout.writestr(item, data)
+
+
+def _document(archive: zipfile.ZipFile, model_description: bytes, kind: str, docstring: str) -> bytes:
+    """Write ``documentation/index.html`` into ``archive``; returns the model description with
+    the host's needs appended to its ``description``."""
+    root = ElementTree.fromstring(model_description)
+    root.set("description", f"{root.get('description', '')} ({fmudoc.requirements_text(kind)})")
+    archive.writestr("documentation/index.html", fmudoc.documentation_html(root, docstring, kind))
+    return ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
 def complete_model_description(model_description: bytes, units: dict[str, str],

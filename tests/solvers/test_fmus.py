@@ -38,10 +38,14 @@ def test_fmu_declares_units_and_rollback(fmus, name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_fmu_states_its_version_and_the_scenario_ranges(fmus, name):
-    """modelDescription's version is the package's; every parameter with finite bounds in the
+    """modelDescription's version is the package's, its description and documentation/index.html
+    what a host needs (the page lists every variable); every parameter with finite bounds in the
     physics dataclasses declares them as min/max (the ranges the FMU checks at initialization)."""
     md = read_model_description(str(fmus[name]))
     assert md.version == build.package_version()
+    page = zipfile.ZipFile(fmus[name]).read("documentation/index.html").decode()
+    assert "needs Python" in md.description
+    assert all(f"<td>{v.name}</td>" in page for v in md.modelVariables)
     bounds = build.parameter_bounds()
     declared = {v.name: (v.type, v.min, v.max) for v in md.modelVariables
                 if v.causality == "parameter" and v.name in bounds and v.type in ("Real", "Integer")}

@@ -1,0 +1,65 @@
+"""``documentation/index.html`` of each FMU: what it models, its variables, what a host needs.
+
+Written by the build (:mod:`railjoint.tools.build`) from the completed ``modelDescription.xml``
+(names, causalities, units, ranges, start values, descriptions) and the slave script's
+docstring, so that the page never disagrees with the FMU it travels in.
+"""
+import html
+import sys
+from xml.etree import ElementTree
+
+#: The Python packages each physics package imports from outside the FMU (pythonfmu's own
+#: copy comes with the FMU; the host's interpreter needs the rest installed).
+NEEDS = {"vehicle": ("numpy",), "contact": ("numpy",), "track": ("numpy", "scipy", "numba")}
+#: What the first use on a machine compiles, per physics package.
+FIRST_USE = {
+    "track": "The first use on a machine compiles the track kernels with numba (about 20-30 s on "
+             "two cores; a line on stderr says so) into <code>$RAILJOINT_CACHE</code> (default "
+             "<code>~/.cache/railjoint</code>); later uses, in any host, load them in about 0.5 s. "
+             "The folder must be writable.",
+}
+
+
+def requirements_text(kind: str) -> str:
+    """One line: the Python version and packages a host's interpreter needs for ``kind``."""
+    version = f"{sys.version_info.major}.{sys.version_info.minor}"
+    return f"needs Python {version} with " + ", ".join(NEEDS[kind]) + " installed"
+
+
+def documentation_html(root: ElementTree.Element, docstring: str, kind: str) -> str:
+    """The page for the FMU whose completed model description is ``root``."""
+    name, version = root.get("modelName"), root.get("version", "")
+    units = {unit.get("name") for unit in root.iter("Unit")}
+    rows = []
+    for variable in root.iter("ScalarVariable"):
+        value = next(iter(variable))  # Real, Integer, Boolean or String
+        unit, low, high = value.get("unit", ""), value.get("min"), value.get("max")
+        bounds = f"[{low or '-inf'}, {high or 'inf'}]" if low or high else ""
+        rows.append("<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in (
+            variable.get("name"), variable.get("causality", "local"), value.tag,
+            unit if unit in units else "", bounds, value.get("start", ""),
+            variable.get("description", ""))) + "</tr>")
+    first_use = f"<p>{FIRST_USE[kind]}</p>" if kind in FIRST_USE else ""
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(name)} {html.escape(version)}</title></head>
+<body>
+<h1>{html.escape(name)} {html.escape(version)}</h1>
+<p>{html.escape(root.get("description", ""))}</p>
+<pre>{html.escape(docstring.strip())}</pre>
+<h2>What a host needs</h2>
+<p>An FMI 2.0 co-simulation FMU built with pythonfmu: its binary embeds the host's Python
+interpreter, which {html.escape(requirements_text(kind))}. A host that is not a Python process
+needs <code>LD_PRELOAD</code>, <code>PYTHONHOME</code> and <code>PYTHONPATH</code> set for that
+interpreter (<code>railjoint fmu-env</code> prints them).</p>
+{first_use}
+<p>SI units; vertical displacements and forces positive downwards (compression positive).
+Parameters outside their range stop <code>fmi2ExitInitializationMode</code> with the variable and
+its range in the log; a step with <code>h &lt;= 0</code>, a non-finite step or a non-finite input
+is refused (fmi2Discard) and leaves the state as it was.</p>
+<h2>Variables</h2>
+<table border="1">
+<tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>range</th><th>start</th><th>description</th></tr>
+{chr(10).join(rows)}
+</table>
+</body></html>
+"""
