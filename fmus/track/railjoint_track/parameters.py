@@ -337,7 +337,8 @@ def check_track_parameters(p: TrackParameters) -> None:
     if not 0.0 <= p.monitor_position <= p.length:
         raise TrackParameterError("monitor_position", f"must lie in [0, {p.length}] m, got {p.monitor_position}")
     _check_joint_and_sleepers(p)
+    unused = ("support_stiffness", "support_damping") if p.layers == 3 else ()
     for item in fields(p):  # the rest of each field's bounds (the scenario's ranges: one table)
-        problem = bound_problem(getattr(p, item.name), item.metadata)
+        problem = None if item.name in unused else bound_problem(getattr(p, item.name), item.metadata)
         if problem:
             raise TrackParameterError(item.name, problem)
