@@ -335,10 +335,14 @@ def _fmus_in(folder: Path) -> dict:
     """The FMUs of ``build.FMUS`` found in ``folder``; the vehicle, track and contact must be."""
     from .solvers.cosim import master as cosim
     from .tools import build
-    paths = {name: path for name, path in build.fmu_paths(folder).items() if path.exists()}
+    expected = build.fmu_paths(folder)
+    paths = {name: path for name, path in expected.items() if path.exists()}
     missing = [name for name in cosim.KINDS if name not in paths]
     if missing:
-        raise ContractError(f"--fmu-dir {folder}: missing the {', '.join(missing)} FMU")
+        names = ", ".join(f"{name} ({expected[name].name})" for name in missing)
+        raise ContractError(f"--fmu-dir {folder}: missing the {names} FMU; the folder holds FMUs "
+                            f"named {', '.join(p.name for p in expected.values())} (the track "
+                            f"models besides {expected['track'].name} are optional)")
     return paths
 
 

@@ -65,6 +65,9 @@ def _static_checks(kind, path) -> list[Finding]:
         md = read_model_description(str(path))
     except Exception as error:  # fmpy raises plain exceptions for unreadable files
         return [Finding("FAIL", "model description", f"cannot read {path}: {error}")]
+    if not md.fmiVersion.startswith("2."):
+        return [Finding("FAIL", "FMI version", f"FMI {md.fmiVersion} is not supported yet: the "
+                        "master and its contract are FMI 2.0 co-simulation")]
     problems = validate_fmu(str(path))
     findings = [Finding("FAIL" if problems else "ok", "fmpy validation", "; ".join(problems))]
     try:

@@ -129,3 +129,33 @@ def test_an_intact_cache_is_not_rebuilt(cache):
     stamps = {name: p.stat().st_mtime_ns for name, p in paths.items()}
     assert build.ensure_fmus(cache) == paths
     assert {name: p.stat().st_mtime_ns for name, p in paths.items()} == stamps
+
+
+FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Track3" instantiationToken="{00000000-0000-0000-0000-000000000000}">
+  <CoSimulation modelIdentifier="Track3"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+  </ModelVariables>
+  <ModelStructure/>
+</fmiModelDescription>
+"""
+
+
+def test_check_fmu_says_fmi_3_is_not_supported_yet(tmp_path):
+    path = tmp_path / "Track3.fmu"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("modelDescription.xml", FMI3_DESCRIPTION)
+    findings = fmucheck.check_fmu("track", path)
+    assert [(f.status, f.check) for f in findings] == [("FAIL", "FMI version"), ("note", "run checks")]
+    assert "FMI 3.0 is not supported yet" in findings[0].detail
+
+
+def test_fmu_dir_without_the_built_in_names_lists_the_names_expected(tmp_path, fmus, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    shutil.copy(fmus["vehicle"], folder / "vehicle.fmu")  # not RailjointVehicle.fmu
+    assert cli.main(["run", *SHORT, "--out", str(tmp_path / "out"), "--fmu-dir", str(folder)]) == 2
+    _one_line_error(capsys, "missing the vehicle (RailjointVehicle.fmu), track (RailjointTrack.fmu), "
+                            "contact (RailjointContact.fmu) FMU", "RailjointTrackBallast.fmu")
