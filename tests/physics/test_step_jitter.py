@@ -60,3 +60,31 @@ def test_the_vehicle_takes_round_off_steps_as_one():
     exact = run([H] * STEPS)
     assert np.array_equal(run([H] + host_steps(H, STEPS - 1)), exact)
     assert not np.array_equal(run([H] + [H * (1 + 1e-6)] * (STEPS - 1)), exact)
+
+
+@pytest.mark.parametrize("params", [TrackParameters(), TrackParameters(
+    sleepers=(SleeperOverride(index=45, gap=2e-4),))], ids=["plain", "hanging-sleeper"])
+def test_a_host_alternating_two_steps_reuses_both_factors(params, monkeypatch):
+    """Two step sizes in turn factor K_eff twice (per contact set), not at every switch, and
+    give, bit for bit, what factoring afresh at every step gives."""
+    from railjoint_track import model as model_module
+    calls = []
+    factorize = model_module.kernels.factorize
+    monkeypatch.setattr(model_module.kernels, "factorize", lambda *a: calls.append(1) or factorize(*a))
+    steps = [H, 1.5 * H] * 40
+
+    def run(afresh):
+        model = TrackModel(params)
+        model.set_static((START, START - 1.8), (1e5, 1e5))
+        x, out = START, []
+        for n, h in enumerate(steps):
+            if afresh:
+                model._kept.clear()
+            x += 27.8 * h
+            out.append(model.fmu_step(h, (x, x - 1.8), (1.1e5 + 30 * n, 1.1e5)).copy())
+        return np.array(out)
+
+    kept = run(False)
+    factored = len(calls)
+    assert np.array_equal(kept, run(True))
+    assert factored <= 2 * (1 if params.sleepers == () else 4) < len(steps)

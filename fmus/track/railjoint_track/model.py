@@ -44,6 +44,8 @@ _state_ids = itertools.count()
 #: step 1e-9 relative longer or shorter moves the state by far less than the average-acceleration
 #: scheme's own error per step, a period error of ``(omega h)^2 / 12``: 3e-4 at 1 kHz and 2e-5 s.
 STEP_TOLERANCE = 1e-9
+#: How many factorizations (step size, contact set) a track keeps.
+FACTORS_KEPT = 4
 
 
 def _step_geometry(mesh: TrackMesh) -> tuple:
@@ -83,6 +85,7 @@ class TrackModel:
         self._history = np.zeros((2, self.mesh.size + 2 * self._operator[3]))
         self._free = np.empty(self.mesh.size)
         self._step_size = None
+        self._kept = {}  # (h, contact set) -> (factor, history operator, gap response): FACTORS_KEPT
         self._free_key = None
         self._wheels = None
         self._monitor = self.mesh.locate(params.monitor_position)
@@ -224,25 +227,43 @@ class TrackModel:
         self._free_key = None
 
     def _prepare(self, h: float) -> None:
-        """Per step size: factorize ``K_eff`` (:func:`railjoint_track.kernels.factorize`: LAPACK
-        ``dpbtrf``, kept as unit triangular factors for the compiled solve)."""
-        k_eff = self._stiffness + 2.0 / h * self._damping + 4.0 / h**2 * self._mass
-        try:
-            self._factor = kernels.factorize(k_eff)
-        except np.linalg.LinAlgError as error:
-            raise np.linalg.LinAlgError(f"effective track stiffness not positive definite "
-                                        f"({error})") from None
-        # M and C (C changes with the closed gaps) as the free response's diagonals
-        self._operator = kernels.history_operator(self._mass, self._damping)
+        """Per step size and contact set: ``K_eff`` factored (:func:`railjoint_track.kernels.factorize`:
+        LAPACK ``dpbtrf``, kept as unit triangular factors for the compiled solve), the history
+        operator and ``K_eff^-1 g(S)``; the last :data:`FACTORS_KEPT` are kept, so that a host
+        alternating between step sizes, or a hanging sleeper's contact switching back, does not
+        factorize again."""
+        key = (h, self.contact)
+        kept = self._kept.pop(key, None)
+        if kept is None:
+            kept = self._factorized(h)
+        self._kept[key] = kept  # the most recent last
+        while len(self._kept) > FACTORS_KEPT:
+            del self._kept[next(iter(self._kept))]
+        self._factor, self._operator, gap_response = kept
         if self._history.shape[1] != self.mesh.size + 2 * self._operator[3]:
             self._history = np.zeros((2, self.mesh.size + 2 * self._operator[3]))
-        if self._gaps is not None:  # K_eff^-1 g(S): the closed gaps' constant load
-            self._gap_response = np.array(self._gap_load, dtype=float)
-            kernels.solve(*self._factor, self._gap_response)
+        if gap_response is not None:
+            self._gap_response = gap_response
         self._wheels = None  # the cached rows of K_eff^-1 depend on h and the contact set
         self._free_key = None
         self._step_arrays = None
         self._step_size = h
+
+    def _factorized(self, h: float) -> tuple:
+        """``(factor of K_eff = K + 2/h C + 4/h^2 M, history operator of M and C, K_eff^-1 g(S)
+        or None)`` for the current contact set."""
+        k_eff = self._stiffness + 2.0 / h * self._damping + 4.0 / h**2 * self._mass
+        try:
+            factor = kernels.factorize(k_eff)
+        except np.linalg.LinAlgError as error:
+            raise np.linalg.LinAlgError(f"effective track stiffness not positive definite "
+                                        f"({error})") from None
+        operator = kernels.history_operator(self._mass, self._damping)  # C changes with the gaps
+        gap_response = None
+        if self._gaps is not None:  # K_eff^-1 g(S): the closed gaps' constant load
+            gap_response = np.array(self._gap_load, dtype=float)
+            kernels.solve(*factor, gap_response)
+        return factor, operator, gap_response
 
     def _allocate(self, wheels: int) -> None:
         """Work arrays for ``wheels`` positions."""
@@ -320,11 +341,13 @@ class TrackModel:
         self._free_key = (self.state_id, h, self.contact)
 
     def _factored(self, h: float) -> float:
-        """``h`` [s], or the step size ``K_eff`` is factored for when ``h`` lies within
-        :data:`STEP_TOLERANCE` of it (then that one is taken: factor and step agree)."""
-        factored = self._step_size
-        if factored is not None and abs(h - factored) <= STEP_TOLERANCE * factored:
-            return factored
+        """``h`` [s], or a step size ``K_eff`` is factored for (the kept ones) when ``h`` lies
+        within :data:`STEP_TOLERANCE` of it (then that one is taken: factor and step agree)."""
+        if h == self._step_size:
+            return h
+        for factored, _ in self._kept:
+            if abs(h - factored) <= STEP_TOLERANCE * factored:
+                return factored
         return h
 
     def _respond(self, h: float, positions) -> None:
