@@ -8,7 +8,7 @@ The public API (docs/api.md)::
     r = railjoint.simulate(s)                  # the solver and coupling the scenario chooses
     r.summary["wheels"][0]["P1"], r.time, r.columns["F1"]
     r.to_dataframe()                           # if pandas is installed
-    railjoint.run_study("pad-stiffness", grid={"speeds": [100]})
+    railjoint.run_study("pad-stiffness", speeds=[100], values=[6e7, 1.2e8])  # study options
 
 Importing ``railjoint`` is light: fmpy, scipy, numba and matplotlib load when first needed.
 """

@@ -289,7 +289,7 @@ def _formulas(args) -> int:
         summary = _run_summary(Path(args.results) / "summary.json")
         if args.scenario is None:  # the run's own scenario, with --set on top
             try:
-                s = scenario.load_any(summary["scenario"], _sections(args.set))
+                s = scenario.load_any(_with_infinities(summary["scenario"]), _sections(args.set))
             except scenario.ScenarioError as error:
                 raise OptionError(f"--results: the scenario in {args.results}/summary.json: "
                                   f"{error}") from None
@@ -302,6 +302,20 @@ def _formulas(args) -> int:
         s = scenario.load(args.scenario, args.set)
     print(formulas.format_report(formulas.formulas_for(s), simulated))
     return 0
+
+
+def _with_infinities(stored):
+    """A summary.json scenario with ``null`` back to ``inf`` where the key takes ``inf`` (a
+    rigid joint component: JSON has no infinity, the summary writes ``null``)."""
+    import math
+
+    from .scenario.parameters import PARAMETERS
+    if not isinstance(stored, dict):
+        return stored
+    return {section: {key: (math.inf if value is None and getattr(PARAMETERS.get(section, {}).get(key),
+                                                                 "infinite", False) else value)
+                      for key, value in values.items()} if isinstance(values, dict) else values
+            for section, values in stored.items()}
 
 
 def _sections(overrides) -> dict:

@@ -186,3 +186,11 @@ def test_run_study_takes_options_as_keywords(tmp_path):
     assert (folder / "summary.md").is_file()
     with pytest.raises(railjoint.ScenarioError, match="unknown option study.depths"):
         railjoint.run_study("formulas", out_dir=tmp_path / "g", depths=[1])
+
+
+def test_the_docstring_study_example_runs(tmp_path, monkeypatch):
+    """help(railjoint) shows a run_study call; it runs as shown (into results/studies/ here)."""
+    line = next(line.strip() for line in railjoint.__doc__.splitlines() if "run_study(" in line)
+    monkeypatch.chdir(tmp_path)
+    exec(line, {"railjoint": railjoint})
+    assert (tmp_path / "results" / "studies" / "pad-stiffness" / "summary.md").is_file()

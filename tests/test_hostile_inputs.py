@@ -141,6 +141,21 @@ def test_formulas_uses_the_runs_own_scenario(capsys, cwd):
     assert own.splitlines()[1] != default.splitlines()[1]
 
 
+def test_formulas_reads_the_summary_of_a_real_run(capsys, cwd, fmus):
+    """summary.json as railjoint run writes it: the rigid joint's inf stored as null (JSON has
+    no infinity) is read back as inf, and the run's P1/P2 stand beside the formulas."""
+    fmu_dir = next(iter(fmus.values())).parent
+    passage = ["--set", "vehicle.start_position=26.5", "--set", "simulation.duration=0.06"]
+    code, _, err = _cli(capsys, "run", *passage, "--out", "r", "--fmu-dir", fmu_dir, "--quiet")
+    assert code == 0, err
+    stored = json.loads((cwd / "r" / "summary.json").read_text())["scenario"]["joint"]
+    assert stored["rotational_stiffness"] is None and stored["shear_stiffness"] is None
+    code, out, err = _cli(capsys, "formulas", "--results", "r")
+    assert (code, err) == (0, "")
+    p1 = json.loads((cwd / "r" / "summary.json").read_text())["wheels"][0]["P1"]
+    assert f"{p1 / 1e3:.1f}" in out
+
+
 # --- studies: Dask -----------------------------------------------------------------------------------
 
 def test_an_unreachable_scheduler_is_a_message_within_seconds_and_leaves_no_cases(capsys, cwd):
