@@ -74,14 +74,18 @@ def test_a_loaded_scenario_refuses_writes_and_a_changed_one_is_validated_again()
 def test_loading_reads_the_profile_once_and_the_run_never_again(monkeypatch):
     """The measured profile is read by the scenario's resolution, once; the monolithic run (its
     schedule, limits, contact profile) uses the points the scenario holds."""
+    import builtins
+    import io
     reads = []
-    read_text = Path.read_text
+    opened = builtins.open
 
     def counted(path, *args, **kwargs):
-        reads.append(Path(path).name)
-        return read_text(path, *args, **kwargs)
+        if isinstance(path, (str, Path)):
+            reads.append(Path(path).name)
+        return opened(path, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "read_text", counted)
+    monkeypatch.setattr(builtins, "open", counted)
+    monkeypatch.setattr(io, "open", counted)  # what Path.read_text opens with
     s = railjoint.load_scenario(scenario.shipped("measured_joint"),
                                 simulation={"solver": "monolithic", "step": 1e-4, "approach_step": 1e-3,
                                             "duration": 0.1}, track={"elements_per_bay": 1},

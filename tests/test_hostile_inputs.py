@@ -389,3 +389,38 @@ def test_the_session_keeps_tools_temp_files_out_of_the_system_temp_folder(tmp_pa
     base = tmp_path_factory.getbasetemp()
     assert Path(tempfile.gettempdir()).is_relative_to(base)
     assert Path(os.environ["TMPDIR"]).is_relative_to(base)
+
+
+# --- files the scenario reads --------------------------------------------------------------------
+
+MEASURED = ["--set", 'joint.shape="measured"']
+
+
+@pytest.mark.parametrize("content, fragment", [
+    ("-0.3,0\n0,-0.002\n0.3,0\n".encode("utf-8") + b"# caf\xe9\n", "not a UTF-8 CSV file (byte 0xe9 at offset"),
+])
+def test_a_profile_that_is_not_utf8_is_refused_by_name(capsys, cwd, content, fragment):
+    (cwd / "p.csv").write_bytes(content)
+    _refused(capsys, cwd, ["run", *MEASURED, "--set", 'joint.profile="p.csv"', "--out", "o"],
+             f"cannot read joint.profile p.csv: {fragment}")
+
+
+def test_a_profile_with_a_utf8_comment_reads_whatever_the_locale(capsys, cwd, monkeypatch):
+    """The file is read as UTF-8, not in the locale's encoding (LANG=C is ASCII)."""
+    from railjoint import scenario
+    (cwd / "p.csv").write_text("# Messstrecke Süd, 2 mm\n-0.3,0\n0,-0.002\n0.3,0\n", encoding="utf-8")
+    monkeypatch.setenv("LANG", "C")
+    s = scenario.load(None, ['joint.shape="measured"', 'joint.profile="p.csv"'])
+    assert s.profile is not None
+
+
+@pytest.mark.parametrize("special", ["/dev/zero", "fifo", "folder"])
+def test_a_device_fifo_or_folder_as_profile_or_scenario_is_refused_without_reading(capsys, cwd, special):
+    if special == "fifo":
+        os.mkfifo(cwd / "fifo")
+    elif special == "folder":
+        (cwd / "folder").mkdir()
+    # refused from its file type, before any open (a FIFO would block, /dev/zero never end)
+    _refused(capsys, cwd, ["run", *MEASURED, "--set", f'joint.profile="{special}"', "--out", "o"],
+             f"cannot read joint.profile {special}: not a regular file")
+    _refused(capsys, cwd, ["run", special, "--out", "o"], f"cannot read scenario {special}: not a regular file")

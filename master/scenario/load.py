@@ -12,13 +12,15 @@ refuses writes: a changed scenario is a new one, through :func:`load_any`.
 """
 import copy
 import math
+import os
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from railjoint_contact.geometry import GRID_SPACING, ProfileError, read_profile
+from railjoint_contact.geometry import GRID_SPACING, ProfileError, parse_profile_lines
 from railjoint_contact.irregularity import harmonics
 from railjoint_track.parameters import (TrackParameterError, TrackParameters, check_track_parameters,
                                         sleeper_overrides)
@@ -141,10 +143,8 @@ def _read(path) -> dict:
     """The defaults updated from the TOML file at ``path`` (its files relative to it), unchecked."""
     scenario = copy.deepcopy(DEFAULTS)
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise ScenarioError(f"cannot read scenario {path}: not a UTF-8 text (TOML) file") from None
-    except (OSError, tomllib.TOMLDecodeError) as error:
+        data = tomllib.loads(read_text(path, "scenario", "a UTF-8 text (TOML) file"))
+    except tomllib.TOMLDecodeError as error:
         raise ScenarioError(f"cannot read scenario {path}: {error}") from None
     scenario["name"] = label(Path(path).stem)
     _merge(scenario, data, source=str(path))
@@ -153,6 +153,33 @@ def _read(path) -> dict:
         if name and not Path(name).is_absolute():  # relative to the scenario file
             scenario[section][key] = str(Path(path).parent / name)
     return scenario
+
+
+#: The largest scenario or profile file read [bytes] (a measured profile of 1 mm points over
+#: 10 m is about 0.3 MB).
+MAX_FILE_SIZE = 16 * 2**20
+
+
+def read_text(path, key: str, kind: str) -> str:
+    """The text of the regular file ``path`` (UTF-8, at most :data:`MAX_FILE_SIZE`), or a
+    :class:`ScenarioError` naming ``key``: a device, FIFO or folder is refused before it is
+    opened (it could block or never end), as is a larger file or one that is not UTF-8."""
+    try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            raise ScenarioError(f"cannot read {key} {path}: not a regular file (it must be {kind})")
+        if info.st_size > MAX_FILE_SIZE:
+            raise ScenarioError(f"cannot read {key} {path}: {info.st_size:,} bytes, more than the "
+                                f"{MAX_FILE_SIZE:,} allowed (it must be {kind})")
+        with open(path, "rb") as file:
+            data = file.read(MAX_FILE_SIZE + 1)
+    except OSError as error:
+        raise ScenarioError(f"cannot read {key} {path}: {error.strerror or error}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise ScenarioError(f"cannot read {key} {path}: not {kind} (byte 0x{data[error.start]:02x} "
+                            f"at offset {error.start})") from None
 
 
 def from_dict(data, source: str = "scenario") -> Scenario:
@@ -347,8 +374,10 @@ def _profile(joint) -> tuple[np.ndarray, np.ndarray] | None:
                             f'joint.shape = {joint["shape"]!r}')
     else:
         return None
+    path = joint["profile"]
+    text = read_text(path, "joint.profile", "a UTF-8 CSV file")
     try:
-        points = read_profile(joint["profile"])
+        points = parse_profile_lines(text.splitlines(), source=str(path))
     except ProfileError as error:
         raise ScenarioError(f"joint.profile: {error}") from None
     for array in points:

@@ -143,8 +143,8 @@ def _is_number(text: str) -> bool:
 def read_profile(path) -> tuple[np.ndarray, np.ndarray]:
     """Points of the CSV profile file at ``path`` (see :func:`parse_profile_lines`)."""
     try:
-        text = Path(path).read_text()
-    except OSError as error:
+        text = Path(path).read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as error:
         raise ProfileError(f"cannot read profile {path}: {error}") from None
     return parse_profile_lines(text.splitlines(), source=str(path))
 
