@@ -198,3 +198,25 @@ def test_the_docstring_study_example_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     exec(line, {"railjoint": railjoint})
     assert (tmp_path / "results" / "studies" / "pad-stiffness" / "summary.md").is_file()
+
+
+@pytest.mark.parametrize("call, fragment", [
+    (lambda: railjoint.load_scenario(123), "a scenario is a TOML file path, a dict of sections or None, got int"),
+    (lambda: railjoint.load_scenario(b"default.toml"), "got bytes"),
+    (lambda: railjoint.load_scenario(None, track={"bays": 10**400}),
+     "track.bays must lie in [4, 2000], got an integer of 401 digits"),
+    (lambda: railjoint.run_study("formulas", out_dir=5), "out_dir must be a folder path, got int 5"),
+    (lambda: railjoint.run_study("formulas", overrides="vehicle.speed=20"),
+     'overrides are a list of "section.key=value" strings'),
+])
+def test_the_api_refuses_wrong_types_naming_what_it_takes(call, fragment):
+    with pytest.raises(railjoint.ScenarioError) as error:
+        call()
+    assert fragment in str(error.value)
+
+
+def test_numpy_numbers_are_numbers():
+    import numpy as np
+    s = railjoint.load_scenario(None, track={"bays": np.int64(90)}, joint={"depth": np.float64(0.001)})
+    assert (s["track"]["bays"], s["joint"]["depth"]) == (90, 0.001)
+    assert type(s["track"]["bays"]) is int and type(s["joint"]["depth"]) is float

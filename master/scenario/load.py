@@ -12,6 +12,7 @@ refuses writes: a changed scenario is a new one, through :func:`load_any`.
 """
 import copy
 import math
+import numbers
 import os
 import re
 import stat
@@ -195,7 +196,13 @@ def from_dict(data, source: str = "scenario") -> Scenario:
 def load_any(source=None, sections: dict | None = None) -> Scenario:
     """:func:`load` (``source`` a path or None) or :func:`from_dict` (``source`` a mapping), then
     updated with ``sections`` (``{section: {key: value}}``, applied last), validated."""
+    if not (source is None or isinstance(source, (str, os.PathLike, Mapping))):
+        raise ScenarioError(f"a scenario is a TOML file path, a dict of sections or None, got "
+                            f"{type(source).__name__} {source!r:.60}")
     data = to_dict(source) if isinstance(source, Mapping) else _read(source) if source is not None else {}
+    if not isinstance(sections or {}, Mapping):
+        raise ScenarioError(f"the sections are a dict {{section: {{key: value}}}}, got "
+                            f"{type(sections).__name__}")
     for section, values in (sections or {}).items():
         if section == "name" or not isinstance(values, dict) or not isinstance(data.get(section, {}), dict):
             data[section] = values
@@ -284,17 +291,22 @@ def _coerce(section: str, key: str, value):
         return value
     if parameter.auto and value == "auto":
         return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):  # numpy's numbers count
         alternative = ' or "auto"' if parameter.auto else ""
         raise ScenarioError(f"{name} must be a number{alternative}, got {value!r}")
-    if isinstance(value, float) and not math.isfinite(value) and not (
-            parameter.infinite and math.isinf(value)):
-        raise ScenarioError(f"{name} must be finite, in {parameter.range_text()}, got {value!r}")
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond any float
+        digits = int(int(value).bit_length() * math.log10(2)) + 1
+        raise ScenarioError(f"{name} must lie in {parameter.range_text()}, got an integer of "
+                            f"{digits} digits") from None
+    if not math.isfinite(number) and not (parameter.infinite and math.isinf(number)):
+        raise ScenarioError(f"{name} must be finite, in {parameter.range_text()}, got {number!r}")
     if isinstance(default, int):
-        if float(value) != int(value):
-            raise ScenarioError(f"{name} must be an integer, got {value!r}")
+        if math.isinf(number) or number != int(value):
+            raise ScenarioError(f"{name} must be an integer, got {number!r}")
         return int(value)
-    return float(value)
+    return number
 
 
 def _sleeper_tables(value) -> list:

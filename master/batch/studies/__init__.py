@@ -58,6 +58,12 @@ def run_study(name: str, overrides=(), out_dir=None, workers: int | None = None,
     Failed cases do not raise: they are rows with ``status = "failed"``, listed in summary.md.
     """
     study = get_study(name)
+    if isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides):
+        raise scenario.ScenarioError(f'overrides are a list of "section.key=value" strings, got '
+                                     f"{overrides!r:.80}")
+    if not (out_dir is None or isinstance(out_dir, (str, os.PathLike))):
+        raise scenario.ScenarioError(f"out_dir must be a folder path, got {type(out_dir).__name__} "
+                                     f"{out_dir!r:.60}")
     settings = [o for o in overrides if not _is_option(o)]
     given = frozenset(_given(settings))
     options = parse_options(study, [o for o in overrides if _is_option(o)], grid)
