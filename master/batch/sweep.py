@@ -91,12 +91,17 @@ def code_version() -> str:
 
 def scenario_key(scenario: dict) -> str:
     """Stable key of a case: sha256 (hex) of the canonical JSON (sorted keys) of ``scenario`` and
-    of :func:`code_version`.  Give it the full validated scenario (:func:`complete`), so that
-    equal scenarios written differently (partial or full, ``1`` or ``1.0``) share a key."""
+    of :func:`code_version`, a user track FMU and a measured profile by their contents.  Give it
+    the full validated scenario (:func:`complete`), so that equal scenarios written differently
+    (partial or full, ``1`` or ``1.0``) share a key."""
     keyed = _to_dict(scenario)
     fmu = keyed.get("track", {}).get("fmu")  # a user track FMU: its contents, not its path
     if fmu and Path(fmu).is_file():
         keyed = {**keyed, "track": {**keyed["track"], "fmu": "sha256:" + _digest(Path(fmu))}}
+    points = getattr(scenario, "profile", None)  # a measured profile: its points, not its path
+    if keyed.get("joint", {}).get("profile") and points is not None:
+        digest = hashlib.sha256(b"".join(np.ascontiguousarray(a, dtype=float).tobytes() for a in points))
+        keyed = {**keyed, "joint": {**keyed["joint"], "profile": "points:" + digest.hexdigest()}}
     text = json.dumps({"code": code_version(), "scenario": keyed}, sort_keys=True,
                       separators=(",", ":"), default=repr)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -329,3 +329,14 @@ def test_warm_kernels_compiles_in_the_parent_and_never_raises():
     import sys
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
+
+
+def test_the_case_key_follows_the_profile_contents_not_its_path(tmp_path):
+    """A measured profile edited in place gives new case keys (no stale rows on a rerun)."""
+    csv = tmp_path / "p.csv"
+    csv.write_text("-0.3,0\n0,-0.002\n0.3,0\n")
+    case = {"joint": {"shape": "measured", "profile": str(csv)}}
+    first = sweep.scenario_key(sweep.complete(case))
+    assert sweep.scenario_key(sweep.complete(case)) == first
+    csv.write_text("-0.3,0\n0,-0.003\n0.3,0\n")
+    assert sweep.scenario_key(sweep.complete(case)) != first
