@@ -47,10 +47,12 @@ def catching_sigint():
     """Record SIGINT (and raise ``KeyboardInterrupt``) while inside; restores the previous
     handler and forgets the interrupt on leaving (so that later library calls in the same
     process, a sweep's :func:`raise_if_interrupted`, do not see it).  Only the main thread can
-    install handlers: elsewhere it does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    install handlers: elsewhere it does nothing, as it does inside another ``catching_sigint`` and
+    where SIGINT is ignored."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) in (_on_sigint, signal.SIG_IGN)):
+        yield  # elsewhere no handler can be installed; nested, the outer one stays in charge;
+        return  # a process that ignores SIGINT (a pool worker) keeps ignoring it
     previous = signal.signal(signal.SIGINT, _on_sigint)
     _state.update(interrupted=False, deferring=0, pending=False)
     try:

@@ -57,17 +57,25 @@ def simulate(scenario, fmus: dict | None = None, progress: bool = False) -> Resu
     default: the build cache (built on first use).  Raises an :class:`~railjoint.errors.InputError`
     for an FMU that breaks the contract, a :class:`~railjoint.errors.RunError` for a failed run.
     """
+    from . import interrupts
     from .results.summary import summarize
     from .scenario import require, to_dict
     scenario = require(scenario)
     solver = solver_module(scenario)
-    if scenario["simulation"]["solver"] == "monolithic":
-        run = solver.run(scenario, progress=progress)
-    else:
-        if fmus is None:
-            from .tools.build import ensure_fmus
-            fmus = ensure_fmus()
-        run = solver.run(scenario, fmus, progress=progress)
+    # Ctrl-C inside an FMU's Python code is an fmi2Fatal to the master: recorded here, it
+    # reaches the caller as KeyboardInterrupt, not as the slave's error
+    with interrupts.catching_sigint():
+        try:
+            if scenario["simulation"]["solver"] == "monolithic":
+                run = solver.run(scenario, progress=progress)
+            else:
+                if fmus is None:
+                    from .tools.build import ensure_fmus
+                    fmus = ensure_fmus()
+                run = solver.run(scenario, fmus, progress=progress)
+        except Exception:
+            interrupts.raise_if_interrupted()
+            raise
     return Result(run, scenario, summarize(run, to_dict(scenario), scenario.warnings))
 
 

@@ -208,3 +208,23 @@ def test_an_interrupt_is_deferred_over_a_critical_section():
     # forgotten on leaving: a later call in this process (a sweep's raise_if_interrupted) runs
     assert not interrupts.interrupted()
     interrupts.raise_if_interrupted()
+
+
+def test_ctrl_c_during_simulate_reaches_the_caller_as_keyboard_interrupt(fmus):
+    """The API: an interrupt that lands inside an FMU's Python code (an fmi2Fatal to the master)
+    is a KeyboardInterrupt for the caller, not the slave's error; the handler is restored."""
+    import _thread
+    import threading
+
+    import railjoint
+    s = railjoint.load_scenario(None, simulation={"step": 1e-5})  # a 70,000-step run
+    before = signal.getsignal(signal.SIGINT)
+    for delay in (0.3, 1.0):
+        timer = threading.Timer(delay, _thread.interrupt_main)
+        timer.start()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                railjoint.simulate(s, fmus=fmus)
+        finally:
+            timer.cancel()
+        assert signal.getsignal(signal.SIGINT) is before
