@@ -218,3 +218,11 @@ def test_relative_track_fmu_resolves_against_the_scenario_file(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('[track]\nfmu = "t.fmu"\n')
     assert Path(scenario.load(path)["track"]["fmu"]) == tmp_path / "t.fmu"
+
+
+def test_a_seed_beyond_an_fmi_integer_is_refused_by_the_scenario():
+    """The contact FMU takes the seed as an FMI Integer (32-bit signed): a larger one would wrap."""
+    from railjoint import scenario
+    with pytest.raises(scenario.ScenarioError, match=r"irregularity.seed must lie in \[0, 2.14748e\+09\]"):
+        scenario.load(None, ["irregularity.seed=3000000000"])
+    assert scenario.load(None, [f"irregularity.seed={2**31 - 1}"])["irregularity"]["seed"] == 2**31 - 1

@@ -55,7 +55,8 @@ interpreter (<code>railjoint fmu-env</code> prints them).</p>
 <p>SI units; vertical displacements and forces positive downwards (compression positive).
 Parameters outside their range stop <code>fmi2ExitInitializationMode</code> with the variable and
 its range in the log; a step with <code>h &lt;= 0</code>, a non-finite step or a non-finite input
-is refused (fmi2Discard) and leaves the state as it was.</p>
+is refused (fmi2Discard: pythonfmu 0.7.0 has no fmi2Error for a slave) and leaves the state as it
+was; a host that stops at a discarded step ends the run there, with the reason in the FMU's log.</p>
 <h2>Variables</h2>
 <table border="1">
 <tr><th>name</th><th>causality</th><th>type</th><th>unit</th><th>range</th><th>start</th><th>description</th></tr>

@@ -60,7 +60,7 @@ class IrregularityParameters:
     """Random track irregularity superposed on the joint (:mod:`railjoint_contact.irregularity`)."""
     spectrum: str = _parameter("none", "", 0, 0, "Random irregularity spectrum", choices=("none", *SPECTRA))
     grade: int = _parameter(4, "", 1, 6, "FRA class 1-6", choices=(1, 2, 3, 4, 5, 6))
-    seed: int = _parameter(0, "", 0, 2**32 - 1, "Seed of the random phases (numpy default_rng)")
+    seed: int = _parameter(0, "", 0, 2**31 - 1, "Seed of the random phases (numpy default_rng)")  # an FMI Integer
     min_wavelength: float = _parameter(1.0, "m", 0.0, 1000.0, "Shortest wavelength of the random irregularity",
                                        exclusive=True)
     max_wavelength: float = _parameter(27.0, "m", 0.0, 1000.0, "Longest wavelength of the random irregularity",

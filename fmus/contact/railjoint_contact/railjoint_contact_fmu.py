@@ -174,8 +174,9 @@ class RailjointContact(Fmi2Slave):
         self._initialized = True
 
     def do_step(self, current_time, step_size):
-        if not (0.0 < step_size < math.inf and math.isfinite(sum(_inputs(self.values)))):
-            self.log(f"doStep refused: the step {step_size!r} s must be finite and > 0, the inputs "
+        if not (0.0 < step_size < math.inf and all(map(math.isfinite, _inputs(self.values)))):
+            self.log(f"doStep refused, the outputs unchanged: the step {step_size!r} s must be finite "
+                     f"and > 0, the inputs "
                      f"finite ({dict(zip(INPUTS, _inputs(self.values)))})", Fmi2Status.error)
             return False  # pythonfmu 0.7.0: fmi2Discard (a Python exception would be fmi2Fatal)
         if self._dirty:  # else the outputs already follow the inputs (set_real evaluated them)

@@ -243,7 +243,7 @@ class TrackSlave(Fmi2Slave):
     def do_step(self, current_time, step_size):
         v = self.values
         x1, x2 = v["x1"], v["x2"]
-        if not (0.0 < step_size < math.inf and math.isfinite(x1 + x2 + v["F1"] + v["F2"])):
+        if not (0.0 < step_size < math.inf and all(map(math.isfinite, (x1, x2, v["F1"], v["F2"])))):
             self.log(f"doStep refused, the state unchanged: the step {step_size!r} s must be finite and "
                      f"> 0, the inputs finite (x1 = {x1!r}, x2 = {x2!r} m, F1 = {v['F1']!r}, "
                      f"F2 = {v['F2']!r} N)", Fmi2Status.error)

@@ -40,9 +40,10 @@ _state_ids = itertools.count()
 
 #: Relative difference below which a step size is taken as the one ``K_eff`` is factored for
 #: (and reuses its factor): a host that passes ``t(n+1) - t(n)`` gives steps that differ by
-#: round-off, about 1e-16 relative, and each distinct value would factorize ``K_eff`` again.  A
-#: step 1e-9 relative longer or shorter moves the state by far less than the average-acceleration
-#: scheme's own error per step, a period error of ``(omega h)^2 / 12``: 3e-4 at 1 kHz and 2e-5 s.
+#: round-off, about 1e-16 relative, and each distinct value would factorize ``K_eff`` again.
+#: Taking the factored step changes the time scale of a step by at most 1e-9 (under 1 ns over a
+#: 0.7 s run; for round-off jitter none accumulates, the host's steps sum to its interval), far
+#: below the scheme's own period error ``(omega h)^2 / 12``, 1.3e-3 at 1 kHz and 2e-5 s.
 STEP_TOLERANCE = 1e-9
 #: How many factorizations (step size, contact set) a track keeps.
 FACTORS_KEPT = 4
@@ -399,8 +400,8 @@ class TrackModel:
         geometry :func:`railjoint_track.kernels.wheel_geometry` takes (after the element DOF
         table), the load map :func:`railjoint_track.kernels.record_loads` takes (CSR
         ``indptr``, ``indices``, ``values``, ``[sleepers, monitor sleeper]``, the monitor's
-        loads), the monitor point and sleeper."""
-        h = self._factored(h)
+        loads), the monitor point and sleeper.  For exactly ``h`` (not snapped to a kept step:
+        the caller's loop steps with its own ``h``)."""
         if h != self._step_size:
             self._prepare(h)
         diagonals, offsets, sources, _ = self._operator

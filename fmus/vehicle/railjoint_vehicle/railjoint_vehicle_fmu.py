@@ -143,7 +143,7 @@ class RailjointVehicle(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         forces = (self.values["F1"], self.values["F2"])
-        if not (0.0 < step_size < math.inf and math.isfinite(forces[0] + forces[1] + current_time)):
+        if not (0.0 < step_size < math.inf and all(map(math.isfinite, (*forces, current_time)))):
             self.log(f"doStep refused, the state unchanged: the step {step_size!r} s must be finite and "
                      f"> 0, the time {current_time!r} s and the inputs finite (F1 = {forces[0]!r}, "
                      f"F2 = {forces[1]!r} N)", Fmi2Status.error)

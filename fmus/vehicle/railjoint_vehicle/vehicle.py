@@ -178,7 +178,7 @@ class VehicleModel:
         ``s = [q, q', q'']`` (flattened) and the contact forces ``F = (F1, F2)``; the wheels'
         rows of W are minus their block of ``K_eff^-1`` (their compliance in the step).  A step
         within :data:`~railjoint_vehicle.newmark.STEP_TOLERANCE` of the last one reuses its map."""
-        if self._step is None or abs(step_size - self._step.step_size) > STEP_TOLERANCE * self._step.step_size:
+        if self._step is None or not abs(step_size - self._step.step_size) <= STEP_TOLERANCE * self._step.step_size:
             wheels = np.zeros((5, 2))  # -B: the contact forces push the wheels up
             wheels[WHEEL_DOFS[0], 0] = wheels[WHEEL_DOFS[1], 1] = -1.0
             self._step = NewmarkAffine(self.mass, self.damping, self.stiffness, step_size,
