@@ -284,3 +284,31 @@ def test_log_messages_kept_per_instance_are_bounded():
         slave._log(None, b"chatty", 0, b"info", f"step {i}".encode())
     kept = slave._messages.pop("chatty")
     assert len(kept) == slave.MESSAGES_KEPT and kept[-1] == f"step {10 * slave.MESSAGES_KEPT - 1}"
+
+
+BLOCKED_SCIPY = """
+import importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):  # a host interpreter without scipy
+    def find_spec(self, name, path, target=None):
+        if name == "scipy" or name.startswith("scipy."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, Block())
+from fmpy import simulate_fmu
+try:
+    simulate_fmu(sys.argv[1], stop_time=1e-4, output_interval=2e-5, debug_logging=True)
+except Exception as error:
+    print("failed:", error, flush=True)
+"""
+
+
+def test_a_host_without_scipy_gets_the_package_named_in_the_fmu_log(fmus):
+    """The track FMU instantiates with numpy alone; its initialization says what is missing
+    (through the FMI logger: fmpy shows it with debug logging), instead of "Failed to
+    instantiate model"."""
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-c", BLOCKED_SCIPY, str(fmus["track"])],
+                          capture_output=True, text=True, timeout=300)
+    output = done.stdout + done.stderr
+    assert "the track FMU needs the Python package 'scipy'" in output, output
+    assert "pip install scipy" in output and "Failed to instantiate" not in output

@@ -31,6 +31,7 @@ own (FMUs of different railjoint versions in one process).
 """
 import hashlib
 import math
+import sys
 from dataclasses import fields
 from operator import itemgetter
 from pathlib import Path
@@ -39,7 +40,6 @@ from pythonfmu import (Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, F
                        Fmi2Variability, Integer, Real, String)
 from pythonfmu.enums import Fmi2Status
 
-from .model import TrackModel
 from .parameters import TrackParameters, check_track_parameters, parse_sleepers
 
 _DEFAULTS = TrackParameters()
@@ -210,7 +210,7 @@ class TrackSlave(Fmi2Slave):
         """Build the model from the parameters; static deflection under ``initial_F1/F2``."""
         params = self._parameters()
         check_track_parameters(params)
-        self.model = TrackModel(params)
+        self.model = _track_model()(params)
         self._length = params.length
         self._check_positions()
         v, model = self.values, self.model
@@ -275,6 +275,19 @@ class TrackSlave(Fmi2Slave):
         self.values.update(values if isinstance(values, dict) else zip(_DYNAMIC, values))
         # outputs saved after an input was set are recomputed from the restored inputs
         self._inputs_changed = inputs_changed
+
+
+def _track_model():
+    """:class:`~railjoint_track.model.TrackModel`, imported at the first initialization (it
+    needs scipy and numba besides numpy), so that a host's interpreter without them gets the
+    package named in the FMU's error, not a failed instantiation."""
+    try:
+        from .model import TrackModel
+    except ImportError as error:
+        raise ImportError(f"the track FMU needs the Python package {error.name!r} in the host's "
+                          f"interpreter ({sys.executable}, Python {sys.version.split()[0]}): "
+                          f"pip install {error.name}") from None
+    return TrackModel
 
 
 #: References to the slave scripts' module dicts (see :func:`hold_globals`).
