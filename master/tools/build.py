@@ -113,7 +113,7 @@ def build_fmu(name: str, out_dir: Path) -> Path:
     try:
         with tempfile.TemporaryDirectory(prefix=f"railjoint_{name}_") as tmp:
             built = FmuBuilder.build_FMU(script, dest=tmp, project_files=[script.parent],
-                                         canGetAndSetFMUstate=True)
+                                         canGetAndSetFMUstate=True, canSerializeFMUstate=True)
             module = importlib.import_module(script.stem)
             units, feedthrough = module.UNITS, getattr(module, "FEEDTHROUGH", True)
             target = out_dir / built.name

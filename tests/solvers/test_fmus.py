@@ -215,6 +215,42 @@ def test_a_bad_step_is_refused_and_leaves_the_state(fmus, name):
     assert run(refused) == run([])
 
 
+@pytest.mark.parametrize("name", ["vehicle", "track", "track_timoshenko_ballast", "contact"])
+def test_a_serialized_state_restores_bit_for_bit(fmus, name):
+    """canSerializeFMUstate: the bytes of fmi2SerializeFMUstate, de-serialized (as a host that
+    keeps states on disk would), restore the state exactly."""
+    kind = _kind(name)
+    inputs = {"vehicle": ("F1", "F2"), "track": ("x1", "x2", "F1", "F2"),
+              "contact": ("x1", "x2", "zw1", "zw2", "zr1", "zr2")}[kind]
+    load = {"vehicle": (1.3e5, 0.9e5), "track": (20.01, 18.21, 1.3e5, 0.9e5),
+            "contact": (20.0, 18.2, -1e-3, -1e-3, -1.2e-3, -1.2e-3)}[kind]
+    outputs = {"contact": ("F1", "F2")}.get(kind, contract.REQUIRED[kind]["output"])
+    assert read_model_description(str(fmus[name])).coSimulation.canSerializeFMUstate
+    slave = _started(fmus, name)
+    try:
+        set_inputs, get_outputs = slave.batch(inputs), slave.batch(outputs)
+        h = 2e-5
+        for n in range(4):
+            set_inputs.set(load)
+            slave.do_step(n * h, h, True)
+        state = slave.save()
+        data = slave.fmu.serializeFMUstate(state)
+        slave.discard(state)
+        for n in (4, 5):
+            set_inputs.set(load)
+            slave.do_step(n * h, h, True)
+        first = list(get_outputs.get())
+        restored = slave.fmu.deSerializeFMUstate(data)
+        slave.restore(restored)
+        for n in (4, 5):
+            set_inputs.set(load)
+            slave.do_step(n * h, h, True)
+        assert list(get_outputs.get()) == first and any(v != 0.0 for v in first)
+        slave.discard(restored)
+    finally:
+        slave.close()
+
+
 @pytest.mark.parametrize("name, parameter, value, message", [
     ("track", "rail_mass", math.inf, r"rail_mass must be finite, in \[10, 200\] kg/m, got inf"),
     ("track", "rail_youngs_modulus", 1e300, r"rail_youngs_modulus must lie in \[1e\+10, 1e\+12\] Pa"),

@@ -8,6 +8,7 @@ The profile is built from the parameters when an output is first read after a pa
 (in initialization mode), and at ``fmi2ExitInitializationMode``, which refuses invalid ones.
 """
 import math
+import pickle
 from dataclasses import fields
 from operator import itemgetter
 
@@ -196,3 +197,14 @@ class RailjointContact(Fmi2Slave):
             self._dirty = True
         else:
             self.values.update(zip(_DYNAMIC, state))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        """fmi2SerializeFMUstate: the state of :meth:`_get_fmu_state` (numpy arrays and plain
+        values) pickled; the bytes come back only from the host that got them from this FMU."""
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        """fmi2DeSerializeFMUstate: the state of :meth:`_fmu_state_to_bytes`."""
+        return pickle.loads(data)

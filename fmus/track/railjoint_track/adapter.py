@@ -31,6 +31,7 @@ own (FMUs of different railjoint versions in one process).
 """
 import hashlib
 import math
+import pickle
 import sys
 from dataclasses import fields
 from operator import itemgetter
@@ -276,6 +277,17 @@ class TrackSlave(Fmi2Slave):
         # outputs saved after an input was set are recomputed from the restored inputs
         self._inputs_changed = inputs_changed
 
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        """fmi2SerializeFMUstate: the state of :meth:`_get_fmu_state` (numpy arrays and plain
+        values) pickled; the bytes come back only from the host that got them from this FMU."""
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        """fmi2DeSerializeFMUstate: the state of :meth:`_fmu_state_to_bytes`."""
+        return pickle.loads(data)
 
 def _track_model():
     """:class:`~railjoint_track.model.TrackModel`, imported at the first initialization (it

@@ -7,6 +7,7 @@ initialization mode.  ``fmi2GetFMUstate`` saves the hidden
 numpy state, so a master can roll back and repeat a step exactly.
 """
 import math
+import pickle
 from dataclasses import fields
 from operator import itemgetter
 
@@ -163,3 +164,14 @@ class RailjointVehicle(Fmi2Slave):
         self.model.state[:] = arrays
         self.model.time = time
         self.values.update(zip(_DYNAMIC, values))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        """fmi2SerializeFMUstate: the state of :meth:`_get_fmu_state` (numpy arrays and plain
+        values) pickled; the bytes come back only from the host that got them from this FMU."""
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        """fmi2DeSerializeFMUstate: the state of :meth:`_fmu_state_to_bytes`."""
+        return pickle.loads(data)
