@@ -61,6 +61,9 @@ BASE_UNITS = {
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "m/N2_3": {},  # m N^(-2/3): fractional exponents have no BaseUnit form
 }
+#: Display units per unit: ``{display: factor}``, display value = factor x SI value.
+DISPLAY_UNITS = {"N": {"kN": 1e-3}, "m": {"mm": 1e3}, "m/s": {"km/h": 3.6}, "N/m": {"MN/m": 1e-6},
+                 "Pa": {"GPa": 1e-9}}
 
 
 def package_dir(kind: str) -> Path:
@@ -224,20 +227,36 @@ def _add_bounds(root: ElementTree.Element, bounds: dict[str, tuple[float, float]
                 element.set(attribute, repr(float(value)))
 
 
+def _display_unit(name: str, unit: str) -> str | None:
+    """The display unit a railway engineer reads variable ``name`` in, if not its SI unit: kN
+    for forces, mm for vertical displacements, km/h for the running speed."""
+    if unit == "N":
+        return "kN"
+    if unit == "m" and (name[:1] == "z" or name in ("delta1", "delta2", "irr1", "irr2")):
+        return "mm"
+    return "km/h" if name == "speed" else None
+
+
 def _add_units(root: ElementTree.Element, units: dict[str, str]) -> None:
-    """Add ``UnitDefinitions`` and the ``unit`` attribute of each Real named in ``units``."""
+    """Add ``UnitDefinitions`` (with the display units) and the ``unit`` attribute of each Real
+    named in ``units`` (and its ``displayUnit``, :func:`_display_unit`)."""
     used = sorted({units[v.get("name")] for v in root.iter("ScalarVariable") if v.get("name") in units})
     definitions = ElementTree.Element("UnitDefinitions")
     for name in used:
         unit = ElementTree.SubElement(definitions, "Unit", name=name)
         if BASE_UNITS[name]:
             ElementTree.SubElement(unit, "BaseUnit", {k: str(e) for k, e in BASE_UNITS[name].items()})
+        for display, factor in DISPLAY_UNITS.get(name, {}).items():
+            ElementTree.SubElement(unit, "DisplayUnit", name=display, factor=repr(factor))
     position = list(root).index(root.find("CoSimulation")) + 1
     root.insert(position, definitions)
     for variable in root.iter("ScalarVariable"):
-        real = variable.find("Real")
-        if real is not None and variable.get("name") in units:
-            real.set("unit", units[variable.get("name")])
+        real, name = variable.find("Real"), variable.get("name")
+        if real is not None and name in units:
+            real.set("unit", units[name])
+            display = _display_unit(name, units[name])
+            if display in DISPLAY_UNITS.get(units[name], {}):
+                real.set("displayUnit", display)
 
 
 def ensure_fmus(cache_dir=None) -> dict[str, Path]:

@@ -45,6 +45,8 @@ def test_fmu_states_its_version_and_the_scenario_ranges(fmus, name):
     assert md.version == build.package_version()
     page = zipfile.ZipFile(fmus[name]).read("documentation/index.html").decode()
     assert "needs Python" in md.description
+    for v in md.modelVariables:  # an engineer reads forces in kN (display units, FMI 2.0 2.2.2)
+        assert v.unit != "N" or v.displayUnit == "kN", v.name
     assert all(f"<td>{v.name}</td>" in page for v in md.modelVariables)
     bounds = build.parameter_bounds()
     declared = {v.name: (v.type, v.min, v.max) for v in md.modelVariables
