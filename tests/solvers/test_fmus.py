@@ -181,17 +181,22 @@ def test_rollback_is_bit_identical(fmus, name, inputs, outputs):
         slave.close()
 
 
+def _stepping(kind):
+    """``(inputs, their values, outputs)`` a test steps an FMU of ``kind`` with and reads."""
+    inputs = {"vehicle": ("F1", "F2"), "track": ("x1", "x2", "F1", "F2"),
+              "contact": ("x1", "x2", "zw1", "zw2", "zr1", "zr2")}[kind]
+    load = {"vehicle": (1.3e5, 0.9e5), "track": (20.01, 18.21, 1.3e5, 0.9e5),
+            "contact": (20.0, 18.2, -1e-3, -1e-3, -1.2e-3, -1.2e-3)}[kind]
+    return inputs, load, {"contact": ("F1", "F2")}.get(kind, contract.REQUIRED[kind]["output"])
+
+
 @pytest.mark.parametrize("name", ["vehicle", "track", "contact"])
 def test_a_bad_step_is_refused_and_leaves_the_state(fmus, name):
     """doStep with h <= 0, a non-finite h or a non-finite input: fmi2Discard (pythonfmu 0.7.0
     has no fmi2Error for a slave) with the reason in the FMU's log, and the state as it was:
     the next valid steps give the outputs of a run without the refused calls."""
     kind = _kind(name)
-    inputs = {"vehicle": ("F1", "F2"), "track": ("x1", "x2", "F1", "F2"),
-              "contact": ("x1", "x2", "zw1", "zw2", "zr1", "zr2")}[kind]
-    load = {"vehicle": (1.3e5, 0.9e5), "track": (20.01, 18.21, 1.3e5, 0.9e5),
-            "contact": (20.0, 18.2, -1e-3, -1e-3, -1.2e-3, -1.2e-3)}[kind]
-    outputs = {"contact": ("F1", "F2")}.get(kind, contract.REQUIRED[kind]["output"])
+    inputs, load, outputs = _stepping(kind)
 
     def run(refused):
         slave = _started(fmus, name)
@@ -222,11 +227,7 @@ def test_a_serialized_state_restores_bit_for_bit(fmus, name):
     """canSerializeFMUstate: the bytes of fmi2SerializeFMUstate, de-serialized (as a host that
     keeps states on disk would), restore the state exactly."""
     kind = _kind(name)
-    inputs = {"vehicle": ("F1", "F2"), "track": ("x1", "x2", "F1", "F2"),
-              "contact": ("x1", "x2", "zw1", "zw2", "zr1", "zr2")}[kind]
-    load = {"vehicle": (1.3e5, 0.9e5), "track": (20.01, 18.21, 1.3e5, 0.9e5),
-            "contact": (20.0, 18.2, -1e-3, -1e-3, -1.2e-3, -1.2e-3)}[kind]
-    outputs = {"contact": ("F1", "F2")}.get(kind, contract.REQUIRED[kind]["output"])
+    inputs, load, outputs = _stepping(kind)
     assert read_model_description(str(fmus[name])).coSimulation.canSerializeFMUstate
     slave = _started(fmus, name)
     try:
