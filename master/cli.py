@@ -276,9 +276,11 @@ def _verify(args) -> int:
     from .verify import suite as verify
     outputs.check_folder(args.out)
     fmus = _fmus_in(Path(args.fmu_dir)) if args.fmu_dir else build.ensure_fmus()
-    findings = verify.collect(fmus, quick=args.quick)
+    built_in = build.has_built_in_track(fmus["track"])
+    findings = verify.collect(fmus, quick=args.quick, built_in_track=built_in)
     report, passed = verify.write_report(findings, args.out), verify.passes(findings)
-    print(f"railjoint verify: {'all checks pass' if passed else 'SOME CHECKS FAIL'}; report: {report}")
+    skipped = "" if built_in else f" (sections 1 and 2 {verify.NOT_BUILT_IN})"
+    print(f"railjoint verify: {'all checks pass' if passed else 'SOME CHECKS FAIL'}{skipped}; report: {report}")
     return 0 if passed else 1
 
 

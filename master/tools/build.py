@@ -280,6 +280,23 @@ def ensure_fmus(cache_dir=None) -> dict[str, Path]:
         shutil.rmtree(staging, ignore_errors=True)
 
 
+def has_built_in_track(path) -> bool:
+    """Whether the FMU at ``path`` carries this installation's ``railjoint_track`` sources (one
+    of the built-in track models): only then is the monolithic solver, which runs the built-in
+    physics, a reference for it."""
+    prefix = "resources/railjoint_track/"
+    try:
+        with zipfile.ZipFile(path) as archive:
+            theirs = {name[len(prefix):]: archive.read(name) for name in archive.namelist()
+                      if name.startswith(prefix) and name.endswith(".py") and "/" not in name[len(prefix):]
+                      and not name.endswith("_fmu.py")}  # the slave scripts: one per FMU, elsewhere
+    except (OSError, zipfile.BadZipFile):
+        return False
+    ours = {path.name: path.read_bytes() for path in package_dir("track").glob("*.py")
+            if not path.name.endswith("_fmu.py")}
+    return theirs == ours
+
+
 def readable_fmu(path: Path) -> bool:
     """Whether ``path`` is a complete FMU archive: a zip whose members all pass their CRC check
     and that holds ``modelDescription.xml`` (about 8 ms for one of the built FMUs)."""

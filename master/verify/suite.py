@@ -127,12 +127,19 @@ def mesh_convergence(elements=ELEMENTS, base=()) -> list:
     return rows
 
 
-def collect(fmus, quick=False) -> dict:
-    """Every study's findings (quick: short scenario, three steps, three meshes)."""
+#: Why sections 1 and 2 are skipped for a track FMU that is not a built-in one.
+NOT_BUILT_IN = ("skipped: the track FMU is not a built-in one, and the coupling error and the step "
+                "convergence compare the co-simulation with the monolithic solver, which runs the "
+                "built-in track; check a user track with railjoint check-fmu")
+
+
+def collect(fmus, quick=False, built_in_track=True) -> dict:
+    """Every study's findings (quick: short scenario, three steps, three meshes); without the
+    built-in track the two sections against the monolithic solver are None (:data:`NOT_BUILT_IN`)."""
     base = SHORT if quick else ()
     return {
-        "coupling": coupling_error(fmus, base),
-        "convergence": step_convergence(fmus, steps=STEPS[1:4] if quick else STEPS),
+        "coupling": coupling_error(fmus, base) if built_in_track else None,
+        "convergence": step_convergence(fmus, steps=STEPS[1:4] if quick else STEPS) if built_in_track else None,
         "mesh": mesh_convergence(ELEMENTS[:3] if quick else ELEMENTS, base=base),
         "physics": checks.report_checks(quick=quick),
         "peaks": peak_checks.collect(quick=quick),
@@ -142,7 +149,7 @@ def collect(fmus, quick=False) -> dict:
 
 def passes(findings: dict) -> bool:
     """The coupling bounds hold and every physics check passes."""
-    return (coupling_passes(findings["coupling"]["iterative"])
+    return ((findings["coupling"] is None or coupling_passes(findings["coupling"]["iterative"]))
             and all(c["ok"] for c in findings["physics"])
             and all(c["ok"] for c in peak_checks.check_rows(findings["peaks"])))
 
@@ -151,7 +158,8 @@ def write_report(findings: dict, out_dir) -> Path:
     """``report.md`` and its figures into ``out_dir``, written atomically."""
     out_dir = Path(out_dir)
     with staged_folder(out_dir) as staging:
-        _plot_convergence(staging / "step_convergence.png", findings["convergence"])
+        if findings["convergence"] is not None:
+            _plot_convergence(staging / "step_convergence.png", findings["convergence"])
         _plot_mesh(staging / "mesh_convergence.png", findings["mesh"])
         (staging / "report.md").write_text(render(findings))
     return out_dir / "report.md"
@@ -177,27 +185,28 @@ def coupling_passes(row) -> bool:
             and row["rms_over_p0"] <= RMS_TOLERANCE)
 
 
-def render(f: dict) -> str:
-    """The report as Markdown."""
-    lines = ["# railjoint verification report", ""]
-    if f["quick"]:
-        lines += ["*Quick mode: short scenario, fewer steps and meshes (`railjoint verify --quick`).*", ""]
-    lines += ["## 1. Coupling error against the monolithic solver", "",
+def _coupling_lines(coupling: dict) -> list:
+    """Section 1: each coupling against the monolithic solver."""
+    lines = ["## 1. Coupling error against the monolithic solver", "",
               f"Default step; bounds: P1 and P2 of both wheels within {100 * PEAK_TOLERANCE:g} %, "
               f"RMS of the force difference over both wheels' passages within "
               f"{100 * RMS_TOLERANCE:g} % of P0.", "",
               "| solver | P1 w1 [kN] | P1 err | P2 w1 [kN] | P2 err | P1 w2 err | P2 w2 err | "
               "max force w1 [kN] | RMS / P0 | max / P0 | iterations mean / max | wall [s] | verdict |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for name, r in f["coupling"].items():
+    for name, r in coupling.items():
         check = "reference" if name == "monolithic" else (
             verdict(coupling_passes(r)) if name == "iterative" else "measured")
         lines.append(f"| {name} | {_kn(r['P1_1'])} | {_pct(r['P1_1_error'])} | {_kn(r['P2_1'])} | "
                      f"{_pct(r['P2_1_error'])} | {_pct(r['P1_2_error'])} | {_pct(r['P2_2_error'])} | "
                      f"{_kn(r['max_force_1'])} | {r['rms_over_p0']:.2e} | {r['max_over_p0']:.2e} | "
                      f"{r['iterations_mean']:.2f} / {r['iterations_max']} | {r['wall_time_s']:.2f} | {check} |")
-    conv = f["convergence"]
-    lines += ["", "## 2. Step-size convergence", "",
+    return lines
+
+
+def _convergence_lines(conv: dict) -> list:
+    """Section 2: the step-size convergence of both schemes and its observed orders."""
+    lines = ["", "## 2. Step-size convergence", "",
               f"Leading wheel force, RMS error over its joint passage relative to P0, against a "
               f"monolithic run at {REFERENCE_STEP:g} s (short scenario).", "",
               "| step [s] | iterative | explicit |", "| --- | --- | --- |"]
@@ -207,8 +216,21 @@ def render(f: dict) -> str:
         pairs = ", ".join(f"{p:.2f}" for p in o["pairwise"])
         lines.append(f"\nObserved order, {name}: pairwise {pairs}; fit over the finest three "
                      f"**{o['fit_finest_3']:.2f}** (expected about {2 if name == 'iterative' else 1}).")
-    lines += ["", "![step convergence](step_convergence.png)", "",
-              "## 3. Mesh convergence", "",
+    lines += ["", "![step convergence](step_convergence.png)"]
+    return lines
+
+
+def render(f: dict) -> str:
+    """The report as Markdown."""
+    lines = ["# railjoint verification report", ""]
+    if f["quick"]:
+        lines += ["*Quick mode: short scenario, fewer steps and meshes (`railjoint verify --quick`).*", ""]
+    if f["coupling"] is None:
+        lines += ["## 1. Coupling error against the monolithic solver", "", NOT_BUILT_IN + ".", "",
+                  "## 2. Step-size convergence", "", NOT_BUILT_IN + "."]
+    else:
+        lines += _coupling_lines(f["coupling"]) + _convergence_lines(f["convergence"])
+    lines += ["", "## 3. Mesh convergence", "",
               "Monolithic solver; the paper's Table 1 force column is for its own (unpublished) "
               "parameters: compare the trend, not the values.", "",
               "| elements per bay | DOFs | max force [kN] | P1 w1 [kN] | P2 w1 [kN] | paper max force [kN] "

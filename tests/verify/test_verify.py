@@ -53,11 +53,24 @@ def test_quick_report_is_written_and_passes(quick, tmp_path):
 
 def test_verify_command_exits_1_when_a_check_fails(tmp_path, fmus, monkeypatch, capsys):
     fmu_dir = next(iter(fmus.values())).parent
-    monkeypatch.setattr(verify, "collect", lambda fmus, quick: {"quick": quick})
+    monkeypatch.setattr(verify, "collect", lambda fmus, quick, built_in_track: {"quick": quick})
     monkeypatch.setattr(verify, "write_report", lambda findings, out: tmp_path / "report.md")
     monkeypatch.setattr(verify, "passes", lambda findings: False)
     assert cli.main(["verify", "--quick", "--out", str(tmp_path / "v"), "--fmu-dir", str(fmu_dir)]) == 1
     assert "SOME CHECKS FAIL" in capsys.readouterr().out
+
+
+def test_a_user_track_skips_the_sections_against_the_built_in_physics(quick, tmp_path, fmus, lumped):
+    """Sections 1 and 2 compare the co-simulation with the monolithic solver, which runs the
+    built-in track: for a user's track FMU they say so and are skipped, not failed."""
+    from railjoint.tools import build
+    assert build.has_built_in_track(fmus["track"]) and build.has_built_in_track(fmus["track_ballast"])
+    assert not build.has_built_in_track(lumped) and not build.has_built_in_track(fmus["vehicle"])
+    findings = {**quick, "coupling": None, "convergence": None}
+    text = verify.write_report(findings, tmp_path / "v").read_text()
+    assert text.count(verify.NOT_BUILT_IN) == 2 and "**FAIL**" not in text
+    assert not (tmp_path / "v" / "step_convergence.png").exists()
+    assert verify.passes(findings)
 
 
 def test_peak_sensitivity_rows(quick):
