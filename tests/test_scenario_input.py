@@ -226,3 +226,13 @@ def test_a_seed_beyond_an_fmi_integer_is_refused_by_the_scenario():
     with pytest.raises(scenario.ScenarioError, match=r"irregularity.seed must lie in \[0, 2.14748e\+09\]"):
         scenario.load(None, ["irregularity.seed=3000000000"])
     assert scenario.load(None, [f"irregularity.seed={2**31 - 1}"])["irregularity"]["seed"] == 2**31 - 1
+
+
+def test_a_rail_with_fewer_than_two_carrying_sleepers_is_refused():
+    """All 91 sleepers hanging left the rail without support ("812th leading minor not positive
+    definite" from LAPACK): the scenario says how many may hang."""
+    from railjoint import scenario
+    every = [{"index": i, "gap": 0.01} for i in range(91)]
+    with pytest.raises(scenario.ScenarioError, match=r"track.sleeper at most 89 of the 91 sleepers may hang"):
+        scenario.load_any(None, {"track": {"sleeper": every}})
+    assert scenario.load_any(None, {"track": {"sleeper": every[:89]}}).track.sleepers

@@ -289,6 +289,11 @@ def _check_joint_and_sleepers(p: TrackParameters) -> None:
                 raise TrackParameterError("sleeper", f"{label}: {key} must be finite and >= 0, got {value}")
         if not (item.gap >= 0.0 and math.isfinite(item.gap)):
             raise TrackParameterError("sleeper", f"{label}: gap must be finite and >= 0 m, got {item.gap}")
+    hanging = sum(item.gap > 0.0 for item in p.sleepers)
+    if p.bays + 1 - hanging < 2:  # the rail's two rigid-body modes need two supports
+        raise TrackParameterError("sleeper", f"at most {p.bays - 1} of the {p.bays + 1} sleepers may "
+                                  f"hang (gap > 0): the rail needs two sleepers that carry it from "
+                                  f"the start, got {hanging} with a gap")
 
 
 def bound_problem(value, metadata) -> str | None:
