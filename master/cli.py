@@ -7,6 +7,7 @@ Exit codes: 0 success, 1 a run that failed (an FMU error, no coupling convergenc
 import argparse
 import gc
 import json
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -32,7 +33,8 @@ NUMERICAL_BREAKDOWN = (
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="railjoint", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"railjoint {_version()}")
+    commands = parser.add_subparsers(dest="command")
     run = commands.add_parser("run", help="run a scenario (default: the built-in default scenario)")
     run.add_argument("scenario", nargs="?", help="scenario TOML file")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -105,6 +107,10 @@ def main(argv=None) -> int:
     _WHOLE_PROCESS = argv is None
     try:
         return _main_catching_interrupts(argv)
+    except BrokenPipeError:  # railjoint ... | head: the reader left; say nothing more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the exit's flush does not fail again
+        return 1
     finally:
         _settle()
 
@@ -125,8 +131,17 @@ def _main_catching_interrupts(argv) -> int:
         return code
 
 
+def _version() -> str:
+    from . import __version__
+    return __version__
+
+
 def _main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:  # no command: the help, as for --help
+        parser.print_help()
+        return 0
     try:
         return COMMANDS[args.command](args)
     except InputError as error:
@@ -141,6 +156,8 @@ def _main(argv=None) -> int:
         print(f"railjoint: run failed: {NUMERICAL_BREAKDOWN} ({type(error).__name__}: {error})",
               file=sys.stderr)
         return 1
+    except BrokenPipeError:  # the reader of stdout left (| head): main() ends quietly
+        raise
     except OSError as error:  # a file or folder the OS refused (full disk, permissions, ...)
         interrupts.raise_if_interrupted()
         where = f"{error.filename}: " if getattr(error, "filename", None) else ""

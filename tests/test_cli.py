@@ -131,3 +131,18 @@ def test_study_exits_1_when_cases_fail_and_still_writes_its_summary(tmp_path, ca
     assert code == 1
     assert "2 case(s) failed" in capsys.readouterr().out
     assert "CouplingError" in (out / "summary.md").read_text()
+
+
+def test_version_help_and_a_closed_pipe():
+    """--version; no command prints the help (exit 0); a reader that leaves early (``| head``)
+    ends the command quietly, without "Broken pipe"."""
+    import railjoint
+    done = subprocess.run([sys.executable, "-m", "railjoint", "--version"], capture_output=True, text=True)
+    assert (done.returncode, done.stdout) == (0, f"railjoint {railjoint.__version__}\n")
+    done = subprocess.run([sys.executable, "-m", "railjoint"], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.startswith("usage: railjoint") and done.stderr == ""
+    proc = subprocess.Popen([sys.executable, "-m", "railjoint", "formulas"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader is gone before the first line
+    stderr = proc.communicate(timeout=120)[1].decode()
+    assert "Broken pipe" not in stderr and "Traceback" not in stderr, stderr

@@ -26,7 +26,6 @@ every FMU's copy share.
 import hashlib
 import math
 import importlib
-from importlib import metadata
 import os
 import shutil
 import sys
@@ -77,11 +76,9 @@ def slave_script(name: str) -> Path:
 
 
 def package_version() -> str:
-    """The installed railjoint distribution's version (the FMUs' ``version``)."""
-    try:
-        return metadata.version("railjoint")
-    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
-        return "0+unknown"
+    """The railjoint version (``railjoint.__version__``): the FMUs' ``version``."""
+    from .. import __version__
+    return __version__
 
 
 def source_hash() -> str:
