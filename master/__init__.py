@@ -54,12 +54,9 @@ def to_toml(scenario: dict) -> str:
 
 
 def __getattr__(name):
-    if name == "__version__":  # the installed distribution's (importlib.metadata: loaded on use)
-        from importlib import metadata
-        try:
-            return metadata.version("railjoint")
-        except metadata.PackageNotFoundError:  # a source tree that is not installed
-            return "0+unknown"
+    if name == "__version__":
+        from .version import version
+        return version()
     if name == "Result":
         from .simulation import Result
         return Result

@@ -132,8 +132,8 @@ def _main_catching_interrupts(argv) -> int:
 
 
 def _version() -> str:
-    from . import __version__
-    return __version__
+    from .version import version
+    return version()
 
 
 def _main(argv=None) -> int:

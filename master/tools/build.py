@@ -77,8 +77,8 @@ def slave_script(name: str) -> Path:
 
 def package_version() -> str:
     """The railjoint version (``railjoint.__version__``): the FMUs' ``version``."""
-    from .. import __version__
-    return __version__
+    from ..version import version
+    return version()
 
 
 def source_hash() -> str:
