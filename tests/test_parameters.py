@@ -1,5 +1,5 @@
 """One source for every parameter (railjoint.scenario.parameters): the physics dataclasses, the scenario,
-the FMUs' variables, units and DefaultExperiment, and the README's key table agree with it."""
+the FMUs' variables, units and DefaultExperiment, and the user guide's key table (docs/guide.md) agree with it."""
 import dataclasses
 import importlib
 import importlib.util
@@ -89,9 +89,10 @@ def test_a_parameter_marked_infinite_takes_inf():
 
 
 def test_readme_key_table_is_current():
-    """The README's table between the markers is ``parameters.markdown_table()``; regenerate with
+    """The user guide's table (docs/guide.md) between the markers is
+    ``parameters.markdown_table()``; regenerate with
     ``python -c "from railjoint.scenario import parameters; print(parameters.markdown_table())"``."""
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "guide.md").read_text()
     start, end = "<!-- parameters: begin -->\n", "<!-- parameters: end -->"
     assert start in text and end in text
     table = text.split(start, 1)[1].split(end, 1)[0]

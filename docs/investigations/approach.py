@@ -1,4 +1,4 @@
-"""What ``simulation.approach_step`` changes on the default scenario (README, "Coarse approach").
+"""What ``simulation.approach_step`` changes on the default scenario (docs/guide.md, "Coarse approach").
 
 For each approach step H (0: the fine run, the reference) the macro steps, P1, P2 and the largest
 force of both wheels, and the largest of their relative differences to the fine run; for the
@@ -69,7 +69,7 @@ def page() -> str:
              "macro steps taken and P1, P2 and the largest force of the leading (1) and trailing (2) "
              "wheel, and the largest of their six relative differences to the fine run (H = 0, the "
              "first row of each table), so that a coarse approach can be used knowing how far it moves "
-             "the peaks (README, \"Coarse approach\"; `tests/solvers/test_approach.py` bounds the "
+             "the peaks (docs/guide.md, \"Coarse approach\"; `tests/solvers/test_approach.py` bounds the "
              "difference at 1e-6).", "",
              "Regenerate this page (about 15 s):", "", "    " + COMMAND, ""]
     for heading, solver, steps, start, unchecked in SECTIONS:

@@ -9,7 +9,7 @@ carries its default and, as metadata, its unit, bounds and description.  The tra
 scenario defaults (:data:`DEFAULTS`), the range checks of every key (exit code 2 naming the key
 and its range), the FMUs' parameter units and descriptions (the adapters read the same
 fields), the DefaultExperiment
-(:data:`DEFAULT_EXPERIMENT`, which the FMUs' copies are tested against) and the README's key
+(:data:`DEFAULT_EXPERIMENT`, which the FMUs' copies are tested against) and the user guide's key
 table (:func:`markdown_table`, kept current by a test).
 
 The bounds are physical ranges, wide enough for every study and verification case (16 elements
@@ -153,7 +153,7 @@ DEFAULT_EXPERIMENT = (0.0, DEFAULTS["simulation"]["duration"], DEFAULTS["simulat
 
 
 def markdown_table() -> str:
-    """The README's table of scenario keys: key, default, unit, allowed, description."""
+    """The user guide's table of scenario keys (docs/guide.md): key, default, unit, allowed, description."""
     lines = ["| key | default | unit | allowed | description |", "| --- | --- | --- | --- | --- |"]
     for section, keys in PARAMETERS.items():
         for key, p in keys.items():

@@ -26,7 +26,7 @@ same communication point, outputs exchanged after the step, as libcosim and ecos
 vehicle and track over ``[t_k, t_k + h]`` the contact force of the state at ``t_{k-1}``, one
 macro step later than the master's explicit scheme (the state at ``t_k``), the scheme of the
 master's ``simulation.coupling = "jacobi"``; at half the step (the same coupling delay) they agree
-with the master's explicit coupling.  The measured differences are in the README ("Other FMI
+with the master's explicit coupling.  The measured differences are in docs/guide.md ("Other FMI
 tools") and asserted in tests/tools/test_ssp.py.
 """
 import zipfile

@@ -19,7 +19,7 @@ Jacobi scheme (``"jacobi"``): what generic fixed-step FMI tools (libcosim, ecos)
 FMUs: all step in parallel from the values exchanged at the previous communication point, so
 over ``[t_k, t_k + h]`` vehicle and track take the contact force of the state at ``t_{k-1}`` and
 the track the wheel positions at ``t_k``.  The force arrives ``2h`` after its state, one step
-later than in the explicit scheme, which makes P1 come out high (README, "Other FMI tools",
+later than in the explicit scheme, which makes P1 come out high (docs/guide.md, "Other FMI tools",
 gives the measured numbers).  For comparing with such tools, not for results.
 
 The schemes are objects with ``step(n, t)`` and ``advance`` in :mod:`.coupling`.  An evaluation
